@@ -1,0 +1,181 @@
+"""Calibrated pinhole camera (the P of eq. 1), batched projection, JSON in and out.
+
+Conventions: OpenCV axes (x right, y down, z forward), metres, pixel centres at integer
+coordinates. ``R, t`` map world to camera: ``X_c = R X_w + t``.
+
+JSON (``SEQ/camera.json``)::
+
+    {"K": [[fx, s, cx], [0, fy, cy], [0, 0, 1]], "R": 3x3, "t": [3], "width": W, "height": H, "fps": f}
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import torch
+
+from .errors import InputError
+
+
+class Camera:
+    """Pinhole camera.
+
+    Args:
+        K: (3, 3) intrinsics. R: (3, 3) rotation world → camera. t: (3,) translation (m).
+        width, height: image size (pixels). fps: frame rate of the sequence.
+
+    Example:
+        >>> cam = Camera.default(640, 480)
+        >>> uv, z = cam.project(torch.tensor([[[0.0, 0.0, 4.0]]]))
+        >>> uv.tolist(), z.tolist()
+        ([[[319.5, 239.5]]], [[4.0]])
+    """
+
+    def __init__(self, K, R=None, t=None, width: int = 640, height: int = 480, fps: float = 30.0,
+                 dtype=torch.float32, device="cpu"):
+        kw = dict(dtype=dtype, device=device)
+        self.K = torch.as_tensor(K, **kw).reshape(3, 3)
+        self.R = torch.eye(3, **kw) if R is None else torch.as_tensor(R, **kw).reshape(3, 3)
+        self.t = torch.zeros(3, **kw) if t is None else torch.as_tensor(t, **kw).reshape(3)
+        self.width, self.height, self.fps = int(width), int(height), float(fps)
+
+    # ------------------------------------------------------------------ builders
+    @classmethod
+    def default(cls, width=640, height=480, fov_deg: float = 50.0, **kw) -> "Camera":
+        """Camera at the world origin looking along +z, horizontal field of view ``fov_deg``."""
+        f = 0.5 * width / math.tan(math.radians(fov_deg) / 2)
+        K = [[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]]
+        return cls(K, None, None, width, height, **kw)
+
+    @classmethod
+    def look_at(cls, eye, target, width=640, height=480, fov_deg: float = 50.0, fps: float = 30.0,
+                **kw) -> "Camera":
+        """Camera at ``eye`` looking at ``target`` (world, y down), image rows along world +y."""
+        eye, target = torch.as_tensor(eye, dtype=torch.float64), torch.as_tensor(target, dtype=torch.float64)
+        z = target - eye
+        z = z / z.norm()
+        down = torch.tensor([0.0, 1.0, 0.0], dtype=torch.float64)
+        x = torch.linalg.cross(down, z)
+        if x.norm() < 1e-9:
+            raise ValueError("look_at: viewing direction is vertical")
+        x = x / x.norm()
+        y = torch.linalg.cross(z, x)
+        R = torch.stack([x, y, z])
+        t = -R @ eye
+        f = 0.5 * width / math.tan(math.radians(fov_deg) / 2)
+        K = [[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]]
+        return cls(K, R, t, width, height, fps, **kw)
+
+    def to(self, dtype=None, device=None) -> "Camera":
+        dtype = dtype or self.K.dtype
+        device = device or self.K.device
+        return Camera(self.K, self.R, self.t, self.width, self.height, self.fps, dtype=dtype, device=device)
+
+    # ---------------------------------------------------------------- geometry
+    def to_camera(self, points: torch.Tensor) -> torch.Tensor:
+        """World points (..., 3) → camera coordinates (..., 3)."""
+        return points @ self.R.T.to(points) + self.t.to(points)
+
+    def project(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Project world points.
+
+        Args:
+            points: (..., 3) world points, e.g. nodes (B, N, 3).
+
+        Returns:
+            uv (..., 2) pixels and depth (..., ) = camera z. Points behind the camera still get
+            finite coordinates (the depth is clamped to 1e-6 in the division); test ``depth > 0``.
+        """
+        pc = self.to_camera(points)
+        return self.project_camera(pc), pc[..., 2]
+
+    def project_camera(self, pc: torch.Tensor) -> torch.Tensor:
+        """Camera-frame points (..., 3) → pixels (..., 2)."""
+        K = self.K.to(pc)
+        z = pc[..., 2:3].clamp_min(1e-6)
+        xy = pc[..., :2] / z
+        u = K[0, 0] * xy[..., 0] + K[0, 1] * xy[..., 1] + K[0, 2]
+        v = K[1, 1] * xy[..., 1] + K[1, 2]
+        return torch.stack([u, v], dim=-1)
+
+    def project_jacobian(self, points: torch.Tensor) -> torch.Tensor:
+        """∂uv/∂(world point), (..., 2, 3), for points (..., 3)."""
+        pc = self.to_camera(points)
+        K = self.K.to(pc)
+        X, Y, Z = pc[..., 0], pc[..., 1], pc[..., 2].clamp_min(1e-6)
+        iz = 1.0 / Z
+        zero = torch.zeros_like(X)
+        du = torch.stack([K[0, 0] * iz, K[0, 1] * iz, -(K[0, 0] * X + K[0, 1] * Y) * iz * iz], dim=-1)
+        dv = torch.stack([zero, K[1, 1] * iz, -K[1, 1] * Y * iz * iz], dim=-1)
+        return torch.stack([du, dv], dim=-2) @ self.R.to(pc)
+
+    def in_image(self, uv: torch.Tensor) -> torch.Tensor:
+        """(..., 2) pixels → (...,) bool, inside the image rectangle."""
+        return (uv[..., 0] >= -0.5) & (uv[..., 0] <= self.width - 0.5) & \
+               (uv[..., 1] >= -0.5) & (uv[..., 1] <= self.height - 0.5)
+
+    @property
+    def center(self) -> torch.Tensor:
+        """Camera centre in world coordinates, (3,)."""
+        return -self.R.T @ self.t
+
+    # -------------------------------------------------------------------- JSON
+    def to_dict(self) -> dict:
+        return {"K": self.K.tolist(), "R": self.R.tolist(), "t": self.t.tolist(),
+                "width": self.width, "height": self.height, "fps": self.fps}
+
+    def save(self, path) -> None:
+        Path(path).write_text(json.dumps(self.to_dict(), indent=1) + "\n")
+
+    @classmethod
+    def from_dict(cls, d: dict, path=None, **kw) -> "Camera":
+        if not isinstance(d, dict):
+            raise InputError(f"expected a JSON object, got {type(d).__name__}", path)
+
+        def matrix(key, shape):
+            if key not in d:
+                raise InputError("missing", path, key)
+            try:
+                m = torch.tensor(d[key], dtype=torch.float64)
+            except (TypeError, ValueError):
+                raise InputError(f"expected numbers of shape {shape}, got {d[key]!r}", path, key) from None
+            if tuple(m.shape) != shape:
+                raise InputError(f"expected shape {shape}, got {tuple(m.shape)}", path, key)
+            if not torch.isfinite(m).all():
+                raise InputError(f"non-finite value in {d[key]!r}", path, key)
+            return m
+
+        K = matrix("K", (3, 3))
+        R = matrix("R", (3, 3)) if "R" in d else torch.eye(3, dtype=torch.float64)
+        t = matrix("t", (3,)) if "t" in d else torch.zeros(3, dtype=torch.float64)
+        if K[0, 0] <= 0 or K[1, 1] <= 0 or K[2].tolist() != [0, 0, 1] or K[1, 0] != 0:
+            raise InputError(f"expected [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0, got {d['K']!r}",
+                             path, "K")
+        if (R @ R.T - torch.eye(3, dtype=torch.float64)).abs().max() > 1e-4 or torch.det(R) < 0:
+            raise InputError(f"not a rotation matrix (orthonormal, det +1): {d['R']!r}", path, "R")
+        size = {}
+        for key in ("width", "height"):
+            v = d.get(key)
+            if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
+                raise InputError(f"expected a positive integer, got {v!r}", path, key)
+            size[key] = v
+        fps = d.get("fps", 30.0)
+        if not isinstance(fps, (int, float)) or isinstance(fps, bool) or not math.isfinite(fps) or fps <= 0:
+            raise InputError(f"expected a positive number, got {fps!r}", path, "fps")
+        return cls(K, R, t, size["width"], size["height"], float(fps), **kw)
+
+    @classmethod
+    def load(cls, path, **kw) -> "Camera":
+        """Read ``camera.json``; bad files raise ``InputError`` naming the file, field and value."""
+        path = Path(path)
+        if not path.is_file():
+            raise InputError("camera file not found", path)
+        try:
+            d = json.loads(path.read_text())
+        except json.JSONDecodeError as e:
+            raise InputError(f"not valid JSON ({e.msg}, line {e.lineno})", path) from None
+        return cls.from_dict(d, path, **kw)
+
+    def __repr__(self) -> str:
+        return f"Camera({self.width}x{self.height}, f=({self.K[0, 0]:.1f}, {self.K[1, 1]:.1f}), fps={self.fps})"

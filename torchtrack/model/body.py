@@ -1,0 +1,332 @@
+"""The body model: a pool of parameter vectors → part poses, surface nodes, normals, joints (§2, eq. 1).
+
+    r_i = P(p_i = A(x_a, x_i, D(x_d, u_i)))
+
+``D`` is the superquadric with its deformations (``superquadric.py``), ``A`` the kinematic
+chain (pytorch-kinematics forward kinematics of the URDF, whose prismatic joints carry x_i),
+and ``P`` the camera (``torchtrack.camera``).
+
+Derivatives (DESIGN §4). The Jacobian of every part's pose, ``(B, P, 6, D)`` (linear velocity
+of the frame origin, then angular velocity, both in world coordinates), is the closed-form
+derivative of the forward kinematics, the same geometric Jacobian pytorch-kinematics registers
+as its autograd backward, evaluated for all columns at once. (``torch.func.jacfwd`` through the
+chain gives the same numbers at 25 ms for B = 7 and 3.9 s for B = 1000 here; this takes well
+under a millisecond.) Derivatives of the nodes with respect to the shape x_d come from
+forward-mode autograd of the superquadric. Nodes are rigid in their part, so image-point
+Jacobians compose from these analytically, per part, in batched tensors.
+``tests/test_body.py`` checks them against autograd of the full map and finite differences.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import pytorch_kinematics as pk
+import torch
+
+from .kinematics import ParameterLayout, build_layout, load_shape_file, resolve_model
+from .superquadric import SHAPE_PARAMS, grid_faces, omega_grid, shape_jacobian, surface
+
+JOINTS15 = ("pelvis", "thorax", "head", "l_shoulder", "l_elbow", "l_wrist", "r_shoulder", "r_elbow",
+            "r_wrist", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle")
+
+# Rotation taking the superquadric's canonical frame (long axis z) into a part frame
+# (x left, y up, z forward); columns are the images of the canonical x, y, z axes.
+_ALIGN = {"up": [[1, 0, 0], [0, 0, 1], [0, -1, 0]],
+          "down": [[1, 0, 0], [0, 0, -1], [0, 1, 0]],
+          "forward": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}
+
+
+@dataclass
+class BodyState:
+    """Result of ``BodyModel.forward``.
+
+    Attributes:
+        part_poses: (B, P, 4, 4) world transforms of the part frames.
+        nodes: (B, N, 3) world surface nodes.
+        normals: (B, N, 3) outward unit normals, world.
+        joints: (B, J, 3) world positions of ``BodyModel.joint_names``.
+        frames: (F, B, 4, 4) all chain frames (pytorch-kinematics order), for Jacobians.
+        local: (B, N, 3) nodes in their part frames.
+    """
+
+    part_poses: torch.Tensor
+    nodes: torch.Tensor
+    normals: torch.Tensor
+    joints: torch.Tensor
+    frames: torch.Tensor
+    local: torch.Tensor
+
+
+class BodyModel:
+    """Articulated superquadric body on a pool of hypotheses.
+
+    Args:
+        model: ``"human"``, ``"arm"``, ``"arm_left"`` or a path to a ``.urdf`` with its
+            ``.shape.json`` beside it.
+        dtype, device: of every tensor the model makes; inputs must match.
+        resolution_scale: multiplies each part's mesh resolution (the renderer uses a finer mesh).
+
+    Example:
+        >>> m = BodyModel("human")
+        >>> x = m.layout.vector(batch=4)           # (4, D) rest pose, 4 m from the camera
+        >>> s = m.forward(x)
+        >>> s.nodes.shape[0], s.joints.shape[1:]
+        (4, torch.Size([15, 3]))
+    """
+
+    def __init__(self, model="human", dtype=torch.float32, device="cpu", resolution_scale: float = 1.0):
+        self.urdf_path, self.shape_path = resolve_model(model)
+        self.name = self.urdf_path.stem
+        self.dtype, self.device = dtype, torch.device(device)
+        self.spec = load_shape_file(self.shape_path)
+        self.chain = pk.build_chain_from_urdf(self.urdf_path.read_text()).to(dtype=dtype, device=self.device)
+        jnames = self.chain.get_joint_parameter_names()
+        jobjs = {j.name: j for j in self.chain.get_joints()}
+        lo, hi = self.chain.get_joint_limits()
+        kinds = [jobjs[n].joint_type for n in jnames]
+        self.part_names = list(self.spec["parts"])
+        self.layout: ParameterLayout = build_layout(jnames, lo, hi, kinds, self.part_names, self.spec)
+        L = self.layout
+        kw = dict(device=self.device)
+        f2i = self.chain.frame_to_idx
+        self._pk_cols = torch.tensor([L.index(n) for n in jnames], **kw)
+        self._is_revolute = torch.tensor([k == "revolute" for k in kinds], **kw)
+        self._dof_frame = self.chain._dof_frame_indices.to(self.device)
+        self._axes = self.chain.axes.to(dtype=dtype, device=self.device)
+        self._ancestor = self.chain._dof_ancestor_mask.to(dtype=dtype, device=self.device)  # (Dk, F)
+        parts = self.spec["parts"]
+        self._part_frame = torch.tensor([f2i[parts[p]["link"]] for p in self.part_names], **kw)
+        self._align = torch.tensor([_ALIGN[parts[p]["axis"]] for p in self.part_names], dtype=dtype, **kw)
+        self._center0 = torch.tensor([parts[p]["center"] for p in self.part_names], dtype=dtype, **kw)
+        bone = [parts[p].get("bone") for p in self.part_names]
+        self._bone_col = torch.tensor([L.index(b) if b else -1 for b in bone], **kw)
+        self._bone_dir = torch.stack([
+            jobjs[b].axis.to(dtype=dtype, device=self.device) if b else torch.zeros(3, dtype=dtype, device=self.device)
+            for b in bone])
+        self._bone_frac = torch.tensor([float(parts[p].get("bone_fraction", 0.0)) for p in self.part_names],
+                                       dtype=dtype, **kw)
+        self._shape_cols = torch.tensor([[L.index(f"{p}.{q}") for q in SHAPE_PARAMS]
+                                         for p in self.part_names], **kw)  # (P, 9)
+        # Nodes (grid over Ω per part, contiguous per part) and render-mesh poles.
+        eo, part_of, faces, slices, poles = [], [], [], [], []
+        n0 = 0
+        for i, p in enumerate(self.part_names):
+            ne, no = (max(3, int(round(r * resolution_scale))) for r in parts[p]["resolution"])
+            g = omega_grid(ne, no, dtype=dtype, device=self.device)
+            eo.append(g)
+            part_of.append(torch.full((g.shape[0],), i, dtype=torch.long, device=self.device))
+            slices.append((n0, n0 + g.shape[0]))
+            faces.append((i, grid_faces(ne, no), ne * no))
+            n0 += g.shape[0]
+        self.n_nodes = n0
+        self.node_eo = torch.cat(eo)                    # (N, 2)
+        self.node_part = torch.cat(part_of)             # (N,)
+        self.part_slices = slices
+        half = torch.pi / 2
+        pole_eo = torch.tensor([[-half, 0.0], [half, 0.0]], dtype=dtype, device=self.device)
+        self._vert_eo = torch.cat([self.node_eo, pole_eo.repeat(len(self.part_names), 1)])
+        self._vert_part = torch.cat([self.node_part, torch.arange(len(self.part_names), device=self.device)
+                                     .repeat_interleave(2)])
+        fl = []
+        for i, f, nn in faces:
+            s, _ = slices[i]
+            local_to_global = torch.cat([torch.arange(s, s + nn), torch.tensor([n0 + 2 * i, n0 + 2 * i + 1])])
+            fl.append(local_to_global[f])
+        self.faces = torch.cat(fl).to(self.device)      # (F, 3) into the mesh vertices
+        jspec = self.spec["joints"]
+        self.joint_names = list(jspec)
+        self._joint_frame = torch.tensor([f2i[jspec[j]] for j in self.joint_names], **kw)
+        self._shape_cache = None
+
+    # ------------------------------------------------------------------ basics
+    @property
+    def dim(self) -> int:
+        return self.layout.dim
+
+    @property
+    def n_parts(self) -> int:
+        return len(self.part_names)
+
+    def _check(self, x: torch.Tensor) -> torch.Tensor:
+        if x.ndim == 1:
+            x = x.unsqueeze(0)
+        if x.ndim != 2 or x.shape[1] != self.dim:
+            raise ValueError(f"x must have shape (B, {self.dim}), got {tuple(x.shape)}")
+        return x
+
+    def frames(self, x: torch.Tensor) -> torch.Tensor:
+        """All chain frames, (F, B, 4, 4), for x: (B, D)."""
+        q = x[:, self._pk_cols]
+        return self.chain.forward_kinematics_tensor(q, analytical_grad=False)
+
+    def _local_surface(self, x: torch.Tensor, eo: torch.Tensor, part_idx: torch.Tensor):
+        """Points and normals in the part frames, (B, M, 3) each, for Ω coordinates eo: (M, 2).
+
+        When every hypothesis has the same x_d and bone lengths (tracking), the surface is built
+        once and broadcast; the last result is kept and reused while they do not change.
+        """
+        B = x.shape[0]
+        sp = x[:, self._shape_cols]                                   # (B, P, 9)
+        bone_len = torch.where(self._bone_col >= 0, x[:, self._bone_col.clamp_min(0)], torch.zeros_like(x[:, :1]))
+        key = torch.cat([sp.flatten(1), bone_len], dim=1)             # (B, P*10)
+        shared = not x.requires_grad and (B == 1 or bool((key == key[:1]).all()))
+        if shared:
+            c = self._shape_cache
+            if c is not None and c[0] is eo and c[1].shape == key[0].shape and c[1].dtype == key.dtype \
+                    and torch.equal(c[1], key[0]):
+                return c[2].expand(B, -1, -1), c[3].expand(B, -1, -1)
+            sp, bone_len = sp[:1], bone_len[:1]
+        q, n = surface(sp[:, part_idx], eo)
+        q = torch.einsum("mij,bmj->bmi", self._align[part_idx], q)
+        n = torch.einsum("mij,bmj->bmi", self._align[part_idx], n)
+        c = self._center0 + (self._bone_frac * bone_len).unsqueeze(-1) * self._bone_dir  # (B', P, 3)
+        q = q + c[:, part_idx]
+        if shared:
+            self._shape_cache = (eo, key[0].clone(), q, n)
+            q, n = q.expand(B, -1, -1), n.expand(B, -1, -1)
+        return q, n
+
+    def forward(self, x: torch.Tensor) -> BodyState:
+        """Evaluate the model.
+
+        Args:
+            x: (B, D) parameter vectors (layout order), dtype and device of the model.
+
+        Returns:
+            ``BodyState`` with part poses (B, P, 4, 4), nodes and normals (B, N, 3), joints (B, J, 3).
+        """
+        x = self._check(x)
+        T = self.frames(x)
+        poses = T[self._part_frame].transpose(0, 1)                 # (B, P, 4, 4)
+        local, nloc = self._local_surface(x, self.node_eo, self.node_part)
+        nodes, normals = self._rigid(poses, local, nloc, self.part_slices)
+        joints = T[self._joint_frame, :, :3, 3].transpose(0, 1)
+        return BodyState(poses, nodes, normals, joints, T, local)
+
+    __call__ = forward
+
+    @staticmethod
+    def _rigid(poses, local, nloc, slices):
+        """Move part-frame points (B, N, 3) and normals by their part's pose, one matmul per part."""
+        B = poses.shape[0]
+        R = poses[..., :3, :3].transpose(-1, -2)                     # (B, P, 3, 3), row-vector form
+        t = poses[..., :3, 3]
+        nodes = local.new_empty(B, local.shape[1], 3)
+        normals = local.new_empty(B, local.shape[1], 3)
+        for p, (s, e) in enumerate(slices):
+            nodes[:, s:e] = torch.baddbmm(t[:, p, None], local[:, s:e].expand(B, -1, -1), R[:, p])
+            normals[:, s:e] = nloc[:, s:e].expand(B, -1, -1) @ R[:, p]
+        return nodes, normals
+
+    def joints(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, J, 3) world joint positions, named ``joint_names`` (kinematics only, no surface)."""
+        T = self.frames(self._check(x))
+        return T[self._joint_frame, :, :3, 3].transpose(0, 1)
+
+    def mesh(self, x: torch.Tensor):
+        """Closed triangle mesh for rendering.
+
+        Returns:
+            vertices (B, V, 3), normals (B, V, 3), faces (F, 3) long, vertex_part (V,),
+            vertex_eo (V, 2): the nodes first, then two poles per part.
+        """
+        x = self._check(x)
+        T = self.frames(x)
+        poses = T[self._part_frame].transpose(0, 1)
+        local, nloc = self._local_surface(x, self._vert_eo, self._vert_part)
+        R = poses[:, self._vert_part, :3, :3]
+        t = poses[:, self._vert_part, :3, 3]
+        v = (R * local.unsqueeze(-2)).sum(-1) + t
+        n = (R * nloc.unsqueeze(-2)).sum(-1)
+        return v, n, self.faces, self._vert_part, self._vert_eo
+
+    # ------------------------------------------------------------ derivatives
+    def part_jacobian(self, x: torch.Tensor, frames: torch.Tensor | None = None,
+                      cols: torch.Tensor | None = None) -> torch.Tensor:
+        """Jacobian of every part pose with respect to x.
+
+        Args:
+            x: (B, D).
+            frames: (F, B, 4, 4) from ``frames(x)`` if already computed.
+            cols: (D,) bool mask of the columns wanted (default all).
+
+        Returns:
+            (B, P, 6, Dc): rows 0-2 the velocity of the part-frame origin, rows 3-5 the angular
+            velocity, world coordinates; zero for columns that do not move the part (x_d).
+        """
+        x = self._check(x)
+        T = self.frames(x) if frames is None else frames
+        S = self._spatial_jacobian(T, self._part_frame)             # (B, P, 6, Dk)
+        return self._to_columns(S, cols)
+
+    def _spatial_jacobian(self, T: torch.Tensor, frame_idx: torch.Tensor) -> torch.Tensor:
+        Tj = T[self._dof_frame]                                       # (Dk, B, 4, 4)
+        a = (Tj[..., :3, :3] @ self._axes[:, None, :, None]).squeeze(-1)  # (Dk, B, 3) world axes
+        o = Tj[..., :3, 3]
+        tf = T[frame_idx, :, :3, 3]                                   # (P, B, 3)
+        arm = tf.unsqueeze(0) - o.unsqueeze(1)                        # (Dk, P, B, 3)
+        a_ = a.unsqueeze(1).expand_as(arm)
+        rev = self._is_revolute[:, None, None, None]
+        v = torch.where(rev, torch.cross(a_, arm, dim=-1), a_)
+        w = torch.where(rev, a_, torch.zeros_like(a_))
+        m = self._ancestor[:, frame_idx][..., None, None]             # (Dk, P, 1, 1)
+        S = torch.cat([v, w], dim=-1) * m                             # (Dk, P, B, 6)
+        return S.permute(2, 1, 3, 0)                                  # (B, P, 6, Dk)
+
+    def _to_columns(self, S_k: torch.Tensor, cols: torch.Tensor | None) -> torch.Tensor:
+        """Scatter (…, Dk) kinematic columns into (…, Dc) selected x columns."""
+        out = S_k.new_zeros(S_k.shape[:-1] + (self.dim,))
+        out[..., self._pk_cols] = S_k
+        return out if cols is None else out[..., cols.to(self.device)]
+
+    def image_jacobian(self, x: torch.Tensor, camera, cols: torch.Tensor | None = None):
+        """Image points of the nodes and their Jacobian with respect to x.
+
+        Args:
+            x: (B, D).
+            camera: ``torchtrack.camera.Camera``.
+            cols: (D,) bool mask of the columns wanted (default all); tracking passes x_a only.
+
+        Returns:
+            uv (B, N, 2), depth (B, N), J (B, N, 2, Dc), and the ``BodyState``.
+        """
+        x = self._check(x)
+        cols = torch.ones(self.dim, dtype=torch.bool) if cols is None else cols.cpu()
+        st = self.forward(x)
+        uv, depth = camera.project(st.nodes)
+        A = camera.project_jacobian(st.nodes)                        # (B, N, 2, 3)
+        B, N = uv.shape[:2]
+        colidx = torch.nonzero(cols).squeeze(1)
+        pos = torch.full((self.dim,), -1, dtype=torch.long)
+        pos[colidx] = torch.arange(len(colidx))
+        kin_sel = cols[self._pk_cols.cpu()]
+        J = uv.new_zeros(B, N, 2, len(colidx))
+        if kin_sel.any():
+            S = self._spatial_jacobian(st.frames, self._part_frame)[..., kin_sel.to(self.device)]  # (B,P,6,k)
+            kpos = pos[self._pk_cols.cpu()[kin_sel]].to(self.device)
+            t = st.part_poses[:, self.node_part, :3, 3]
+            r = st.nodes - t                                          # (B, N, 3)
+            M = torch.cat([A, torch.cross(r.unsqueeze(2).expand_as(A), A, dim=-1)], dim=-1)  # (B, N, 2, 6)
+            k = S.shape[-1]
+            Jk = J if k == J.shape[-1] and bool((kpos == torch.arange(k, device=kpos.device)).all()) \
+                else uv.new_empty(B, N, 2, k)
+            for p, (s, e) in enumerate(self.part_slices):
+                Jk[:, s:e] = torch.bmm(M[:, s:e].reshape(B, -1, 6), S[:, p]).view(B, e - s, 2, k)
+            if Jk is not J:
+                J[..., kpos] = Jk
+        shape_pos = pos[self._shape_cols.cpu()]                      # (P, 9)
+        bone_pos = torch.where(self._bone_col.cpu() >= 0, pos[self._bone_col.cpu().clamp_min(0)], -1)
+        if (shape_pos >= 0).any() or (bone_pos >= 0).any():
+            sp = x[:, self._shape_cols]                               # (B, P, 9)
+            dq = shape_jacobian(sp[:, self.node_part], self.node_eo)  # (B, N, 3, 9) canonical
+            R = st.part_poses[:, self.node_part, :3, :3] @ self._align[self.node_part]  # canonical → world
+            AR = A @ R                                                # (B, N, 2, 3)
+            Ap = A @ st.part_poses[:, self.node_part, :3, :3]         # part → image
+            for p, (s, e) in enumerate(self.part_slices):
+                sel = shape_pos[p] >= 0
+                if sel.any():
+                    J[:, s:e][..., shape_pos[p][sel].to(self.device)] += AR[:, s:e] @ dq[:, s:e][..., sel.to(self.device)]
+                if bone_pos[p] >= 0:
+                    d = (self._bone_frac[p] * self._bone_dir[p])      # d(centre)/dL in the part frame
+                    J[:, s:e, :, int(bone_pos[p])] += Ap[:, s:e] @ d
+        return uv, depth, J, st
