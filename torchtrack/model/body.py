@@ -227,8 +227,8 @@ class BodyModel:
         """Closed triangle mesh for rendering.
 
         Returns:
-            vertices (B, V, 3), normals (B, V, 3), faces (F, 3) long, vertex_part (V,),
-            vertex_eo (V, 2): the nodes first, then two poles per part.
+            vertices (B, V, 3), normals (B, V, 3), faces (F, 3) long, vertex_part (V,), local
+            (B, V, 3) positions in the part frames: the nodes first, then two poles per part.
         """
         x = self._check(x)
         T = self.frames(x)
@@ -238,7 +238,7 @@ class BodyModel:
         t = poses[:, self._vert_part, :3, 3]
         v = (R * local.unsqueeze(-2)).sum(-1) + t
         n = (R * nloc.unsqueeze(-2)).sum(-1)
-        return v, n, self.faces, self._vert_part, self._vert_eo
+        return v, n, self.faces, self._vert_part, local
 
     # ------------------------------------------------------------ derivatives
     def part_jacobian(self, x: torch.Tensor, frames: torch.Tensor | None = None,
