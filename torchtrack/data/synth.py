@@ -162,20 +162,27 @@ class Renderer:
         return GroundTruth(self.camera.fps, names, jc.double().numpy(), uv.double().numpy())
 
     def write_sequence(self, out, poses: torch.Tensor, init_noise_px: float = 0.0, progress=None,
-                       extra: dict | None = None) -> Path:
-        """Render poses (T, D) into the sequence folder ``out`` with gt.json and init.json
-        (clicks on frame 0 = the true 2D joints, plus Gaussian noise of ``init_noise_px``)."""
+                       extra: dict | None = None, on_frame=None, labels=None) -> Path:
+        """Render poses (T, D) into the sequence folder ``out`` with gt.json, init.json (clicks on
+        frame 0 = the true 2D joints inside the image, plus Gaussian noise of ``init_noise_px``)
+        and poses.json (the rendered parameter vectors). ``on_frame(image)`` sees each frame."""
         poses = torch.as_tensor(poses, dtype=torch.float32).reshape(-1, self.model.dim)
         gt = self.ground_truth(poses)
         c = gt.joints2d[0] + self.rng.normal(0, init_noise_px, gt.joints2d[0].shape) * (init_noise_px > 0)
         W, H = self.camera.width, self.camera.height
         clicks = {n: [round(float(u), 2), round(float(v), 2)] for n, (u, v) in zip(gt.joints, c)
                   if -0.5 <= u <= W - 0.5 and -0.5 <= v <= H - 0.5}
-        frames = (self.render(p).image for p in poses)
+        def frames():
+            for p in poses:
+                img = self.render(p).image
+                if on_frame:
+                    on_frame(img)
+                yield img
+
         ex = {"poses.json": {"model": self.model.name, "names": self.model.layout.names,
-                             "poses": poses.double().numpy().round(6).tolist()}}
+                             "labels": labels, "poses": poses.double().numpy().round(6).tolist()}}
         ex.update(extra or {})
-        return write_sequence(out, frames, self.camera, gt, Init(0, clicks), ex, progress)
+        return write_sequence(out, frames(), self.camera, gt, Init(0, clicks), ex, progress)
 
 
 def demo_poses(layout) -> tuple[list[str], torch.Tensor]:

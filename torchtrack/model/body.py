@@ -103,6 +103,10 @@ class BodyModel:
         self._bone_dir = torch.stack([
             jobjs[b].axis.to(dtype=dtype, device=self.device) if b else torch.zeros(3, dtype=dtype, device=self.device)
             for b in bone])
+        # Left parts bend at π − α so that equal left/right values give mirror-image surfaces.
+        left = torch.tensor([p.startswith("l_") for p in self.part_names], **kw)
+        self._alpha_sign = torch.where(left, -1.0, 1.0).to(dtype)
+        self._alpha_off = torch.where(left, torch.pi, 0.0).to(dtype)
         self._bone_frac = torch.tensor([float(parts[p].get("bone_fraction", 0.0)) for p in self.part_names],
                                        dtype=dtype, **kw)
         self._shape_cols = torch.tensor([[L.index(f"{p}.{q}") for q in SHAPE_PARAMS]
@@ -111,7 +115,9 @@ class BodyModel:
         eo, part_of, faces, slices, poles = [], [], [], [], []
         n0 = 0
         for i, p in enumerate(self.part_names):
-            ne, no = (max(3, int(round(r * resolution_scale))) for r in parts[p]["resolution"])
+            r_eta, r_om = parts[p]["resolution"]
+            ne = 2 * max(1, round(r_eta * resolution_scale / 2))
+            no = 4 * max(1, round(r_om * resolution_scale / 4))
             g = omega_grid(ne, no, dtype=dtype, device=self.device)
             eo.append(g)
             part_of.append(torch.full((g.shape[0],), i, dtype=torch.long, device=self.device))
@@ -159,6 +165,12 @@ class BodyModel:
         q = x[:, self._pk_cols]
         return self.chain.forward_kinematics_tensor(q, analytical_grad=False)
 
+    def _shape_params(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, P, 9) superquadric parameters of every part, bending angle mirrored on the left."""
+        sp = x[:, self._shape_cols]
+        alpha = self._alpha_off + self._alpha_sign * sp[..., 8]
+        return torch.cat([sp[..., :8], alpha.unsqueeze(-1)], dim=-1)
+
     def _local_surface(self, x: torch.Tensor, eo: torch.Tensor, part_idx: torch.Tensor):
         """Points and normals in the part frames, (B, M, 3) each, for Ω coordinates eo: (M, 2).
 
@@ -166,7 +178,7 @@ class BodyModel:
         once and broadcast; the last result is kept and reused while they do not change.
         """
         B = x.shape[0]
-        sp = x[:, self._shape_cols]                                   # (B, P, 9)
+        sp = self._shape_params(x)                                    # (B, P, 9)
         bone_len = torch.where(self._bone_col >= 0, x[:, self._bone_col.clamp_min(0)], torch.zeros_like(x[:, :1]))
         key = torch.cat([sp.flatten(1), bone_len], dim=1)             # (B, P*10)
         shared = not x.requires_grad and (B == 1 or bool((key == key[:1]).all()))
@@ -317,8 +329,9 @@ class BodyModel:
         shape_pos = pos[self._shape_cols.cpu()]                      # (P, 9)
         bone_pos = torch.where(self._bone_col.cpu() >= 0, pos[self._bone_col.cpu().clamp_min(0)], -1)
         if (shape_pos >= 0).any() or (bone_pos >= 0).any():
-            sp = x[:, self._shape_cols]                               # (B, P, 9)
+            sp = self._shape_params(x)                                # (B, P, 9)
             dq = shape_jacobian(sp[:, self.node_part], self.node_eo)  # (B, N, 3, 9) canonical
+            dq[..., 8] *= self._alpha_sign[self.node_part][:, None]
             R = st.part_poses[:, self.node_part, :3, :3] @ self._align[self.node_part]  # canonical → world
             AR = A @ R                                                # (B, N, 2, 3)
             Ap = A @ st.part_poses[:, self.node_part, :3, :3]         # part → image

@@ -68,8 +68,10 @@ def load_shape_file(path: Path) -> dict:
             if not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise InputError(f"expected a finite number, got {v!r}", path, f"parts.{pname}.superquadric.{p}")
         res = part.get("resolution")
-        if not (isinstance(res, list) and len(res) == 2 and all(isinstance(r, int) and r >= 3 for r in res)):
-            raise InputError(f"expected [n_eta, n_omega] integers >= 3, got {res!r}", path, f"parts.{pname}.resolution")
+        if not (isinstance(res, list) and len(res) == 2 and all(isinstance(r, int) and r >= 2 for r in res)
+                and res[0] % 2 == 0 and res[1] % 4 == 0):
+            raise InputError(f"expected [n_eta, n_omega], n_eta even and n_omega a multiple of 4, got {res!r}",
+                             path, f"parts.{pname}.resolution")
         if part.get("axis") not in ("up", "down", "forward"):
             raise InputError(f"expected 'up', 'down' or 'forward', got {part.get('axis')!r}", path,
                              f"parts.{pname}.axis")

@@ -33,9 +33,15 @@ def _spow(c: torch.Tensor, e: torch.Tensor) -> torch.Tensor:
 def omega_grid(n_eta: int, n_omega: int, dtype=torch.float32, device=None) -> torch.Tensor:
     """Node coordinates (η, ω) on Ω, cell-centred so no node lies on a pole or an axis.
 
+    ``n_eta`` must be even and ``n_omega`` a multiple of 4: then no node has η = 0 or
+    ω ∈ {0, ±π/2, π}, where the signed powers are not differentiable, and the grid is symmetric
+    under ω → π − ω and ω → −ω (so mirrored parts have mirrored nodes).
+
     Returns:
         (n_eta * n_omega, 2) tensor, row-major over (η, ω).
     """
+    if n_eta % 2 or n_omega % 4 or n_eta < 2:
+        raise ValueError(f"resolution must be n_eta even, n_omega a multiple of 4; got {n_eta} x {n_omega}")
     eta = -math.pi / 2 + (torch.arange(n_eta, dtype=dtype, device=device) + 0.5) * math.pi / n_eta
     om = -math.pi + (torch.arange(n_omega, dtype=dtype, device=device) + 0.5) * 2 * math.pi / n_omega
     e, o = torch.meshgrid(eta, om, indexing="ij")
@@ -178,9 +184,10 @@ def shape_jacobian(params: torch.Tensor, eta_omega: torch.Tensor) -> torch.Tenso
         (..., 3, 9).
     """
     f = lambda th: deform(th, superquadric_points(th, eta_omega))  # noqa: E731
+    params = params.contiguous()
     cols = []
     for j in range(N_SHAPE):
-        e = torch.zeros_like(params)
+        e = params.new_zeros(params.shape)
         e[..., j] = 1
         _, dq = torch.func.jvp(f, (params,), (e,))
         cols.append(dq)

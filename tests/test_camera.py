@@ -1,0 +1,101 @@
+"""Camera projection against known geometry and finite differences; camera.json errors."""
+import json
+import math
+
+import pytest
+import torch
+
+from torchtrack import Camera, InputError
+
+
+def cam64():
+    K = [[700.0, 0.5, 321.0], [0, 690.0, 243.0], [0, 0, 1]]
+    ang = 0.3
+    R = [[math.cos(ang), 0, math.sin(ang)], [0, 1, 0], [-math.sin(ang), 0, math.cos(ang)]]
+    return Camera(K, R, [0.1, -0.2, 0.5], 640, 480, 25.0, dtype=torch.float64)
+
+
+def test_optical_axis_projects_to_principal_point():
+    cam = cam64()
+    for d in (0.5, 3.0, 40.0):
+        p_cam = torch.tensor([0.0, 0.0, d], dtype=torch.float64)
+        p_world = cam.R.T @ (p_cam - cam.t)
+        uv, z = cam.project(p_world[None, None])
+        assert torch.allclose(uv[0, 0], cam.K[:2, 2], atol=1e-9)
+        assert abs(z.item() - d) < 1e-9
+
+
+def test_projection_formula_and_batching():
+    cam = cam64()
+    pts = torch.randn(3, 5, 3, dtype=torch.float64) + torch.tensor([0, 0, 4.0], dtype=torch.float64)
+    uv, z = cam.project(pts)
+    pc = pts @ cam.R.T + cam.t
+    u = (700 * pc[..., 0] + 0.5 * pc[..., 1]) / pc[..., 2] + 321
+    v = 690 * pc[..., 1] / pc[..., 2] + 243
+    assert torch.allclose(uv[..., 0], u) and torch.allclose(uv[..., 1], v) and torch.allclose(z, pc[..., 2])
+
+
+def test_project_jacobian_matches_finite_differences():
+    cam = cam64()
+    p = torch.randn(7, 3, dtype=torch.float64) + torch.tensor([0, 0, 3.0], dtype=torch.float64)
+    J = cam.project_jacobian(p)
+    h = 1e-6
+    for j in range(3):
+        e = torch.zeros(3, dtype=torch.float64)
+        e[j] = h
+        fd = (cam.project(p + e)[0] - cam.project(p - e)[0]) / (2 * h)
+        assert torch.allclose(J[..., j], fd, atol=1e-5)
+
+
+def test_look_at_centres_target_and_keeps_rows_vertical():
+    cam = Camera.look_at([2.0, -1.5, -3.0], [0.0, 0.0, 4.0], 640, 480, dtype=torch.float64)
+    uv, z = cam.project(torch.tensor([[0.0, 0.0, 4.0]], dtype=torch.float64))
+    assert torch.allclose(uv[0], cam.K[:2, 2], atol=1e-9) and z[0] > 0
+    below, _ = cam.project(torch.tensor([[0.0, 1.0, 4.0]], dtype=torch.float64))  # world y is down
+    assert below[0, 1] > uv[0, 1]
+    assert torch.allclose(cam.center, torch.tensor([2.0, -1.5, -3.0], dtype=torch.float64))
+
+
+def test_json_roundtrip(tmp_path):
+    cam = cam64()
+    cam.save(tmp_path / "camera.json")
+    c2 = Camera.load(tmp_path / "camera.json", dtype=torch.float64)
+    assert torch.allclose(c2.K, cam.K) and torch.allclose(c2.R, cam.R) and torch.allclose(c2.t, cam.t)
+    assert (c2.width, c2.height, c2.fps) == (640, 480, 25.0)
+
+
+GOOD = {"K": [[500, 0, 320], [0, 500, 240], [0, 0, 1]], "R": [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+        "t": [0, 0, 0], "width": 640, "height": 480, "fps": 30}
+
+
+@pytest.mark.parametrize("change,field", [
+    ({"K": [[500, 0], [0, 500]]}, "K"),
+    ({"K": [[-5, 0, 320], [0, 500, 240], [0, 0, 1]]}, "K"),
+    ({"K": "nope"}, "K"),
+    ({"R": [[1, 0, 0], [0, 2, 0], [0, 0, 1]]}, "R"),
+    ({"t": [0, float("nan"), 0]}, "t"),
+    ({"width": 0}, "width"),
+    ({"height": 480.5}, "height"),
+    ({"fps": -1}, "fps"),
+])
+def test_bad_camera_json_names_file_field_value(tmp_path, change, field):
+    d = dict(GOOD)
+    d.update(change)
+    p = tmp_path / "camera.json"
+    p.write_text(json.dumps(d))
+    with pytest.raises(InputError) as e:
+        Camera.load(p)
+    msg = str(e.value)
+    assert str(p) in msg and f"field '{field}'" in msg
+
+
+def test_missing_and_malformed_camera_file(tmp_path):
+    with pytest.raises(InputError, match="not found"):
+        Camera.load(tmp_path / "nope.json")
+    p = tmp_path / "camera.json"
+    p.write_text("{bad json")
+    with pytest.raises(InputError, match="not valid JSON"):
+        Camera.load(p)
+    p.write_text(json.dumps({k: v for k, v in GOOD.items() if k != "K"}))
+    with pytest.raises(InputError, match="field 'K': missing"):
+        Camera.load(p)

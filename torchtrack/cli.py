@@ -1,0 +1,170 @@
+"""Command line: ``torchtrack info | render``.
+
+Bad input ends with one line ``torchtrack: error: <file>: field '<f>': <what>`` on stderr and
+exit status 2; nothing half-written is left behind.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+
+def _model(name):
+    from .model import BodyModel
+    return BodyModel(name)
+
+
+def cmd_info(args) -> int:
+    m = _model(args.model)
+    L = m.layout
+    counts = {g: int(L.mask(g).sum()) for g in ("x_a", "x_d", "x_i")}
+    parts = []
+    for i, p in enumerate(m.part_names):
+        s, e = m.part_slices[i]
+        spec = m.spec["parts"][p]
+        parts.append({"name": p, "link": spec["link"], "nodes": e - s, "bone": spec.get("bone"),
+                      "superquadric": spec["superquadric"]})
+    out = {"model": m.name, "urdf": str(m.urdf_path), "shape": str(m.shape_path),
+           "dof": counts["x_a"], "dim": L.dim, "groups": counts,
+           "kinematic_dof": int(L.mask("joint").sum()), "root_dof": int(L.mask("root").sum()),
+           "nodes": m.n_nodes, "parts": parts, "joints": m.joint_names,
+           "parameters": L.to_dict()["parameters"], "mirror_pairs": L.to_dict()["mirror_pairs"]}
+    print(json.dumps(out, indent=None if args.compact else 1))
+    return 0
+
+
+def load_poses(path, layout):
+    """Poses from JSON: ``{"poses": [{name: value, ...}, ...]}`` (named values, radians and
+    metres, over the default pose) or ``{"names": [...], "poses": [[...], ...]}`` (full vectors in
+    that name order, as ``poses.json`` of a rendered sequence). Optional ``"degrees": true``
+    makes angle values degrees. Returns (T, D) float32."""
+    import torch
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("poses file not found", path)
+    try:
+        d = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise InputError(f"not valid JSON ({e.msg}, line {e.lineno})", path) from None
+    if not isinstance(d, dict) or not isinstance(d.get("poses"), list) or not d["poses"]:
+        raise InputError("expected a non-empty list", path, "poses")
+    deg = bool(d.get("degrees", False))
+    names = d.get("names")
+    out = []
+    for t, p in enumerate(d["poses"]):
+        if isinstance(p, dict):
+            items = list(p.items())
+        elif isinstance(p, list) and isinstance(names, list) and len(p) == len(names):
+            items = list(zip(names, p))
+        else:
+            raise InputError("expected an object {name: value} or a list as long as 'names'", path, f"poses[{t}]")
+        x = layout.default.clone()
+        for k, v in items:
+            if k not in layout._index:
+                raise InputError(f"unknown parameter name '{k}'", path, f"poses[{t}].{k}")
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+                raise InputError(f"expected a finite number, got {v!r}", path, f"poses[{t}].{k}")
+            i = layout.index(k)
+            v = float(v)
+            if deg and layout.kinds[i] in ("joint", "root") and not k.startswith("root_t"):
+                v = math.radians(v)
+            lo, hi = float(layout.lower[i]), float(layout.upper[i])
+            if not lo - 1e-9 <= v <= hi + 1e-9:
+                raise InputError(f"{v:g} outside the bounds [{lo:g}, {hi:g}]", path, f"poses[{t}].{k}")
+            x[i] = v
+        out.append(x)
+    return torch.stack(out).float()
+
+
+def montage(images, cols: int = 3) -> np.ndarray:
+    """Tile equal-size images into a grid (blank cells are black)."""
+    h, w = images[0].shape[:2]
+    rows = math.ceil(len(images) / cols)
+    cols = min(cols, len(images))
+    out = np.zeros((rows * h, cols * w, 3), np.uint8)
+    for i, im in enumerate(images):
+        r, c = divmod(i, cols)
+        out[r * h:(r + 1) * h, c * w:(c + 1) * w] = im
+    return out
+
+
+def cmd_render(args) -> int:
+    import cv2
+
+    from .camera import Camera
+    from .data.synth import Renderer, demo_poses
+    from .model import BodyModel
+    from .progress import Progress
+
+    model = BodyModel(args.model)
+    if args.camera:
+        cam = Camera.load(args.camera)
+    else:
+        cam = Camera.default(args.width, args.height, fov_deg=args.fov)
+    if args.poses:
+        poses = load_poses(args.poses, model.layout)
+        labels = [f"pose {i}" for i in range(len(poses))]
+    else:
+        labels, poses = demo_poses(model.layout)
+        if args.distance is not None:
+            poses[:, model.layout.index("root_tz")] = args.distance
+    r = Renderer(model, cam, background=args.background, noise=args.noise, seed=args.seed)
+    out = Path(args.out)
+    images = []
+    with Progress(len(poses), "render") as bar:
+        r.write_sequence(out, poses, init_noise_px=args.click_noise, progress=bar.update,
+                         on_frame=images.append, labels=labels)
+    sheet = montage(images, cols=min(3, len(images)))
+    image_path = Path(args.image) if args.image else out / "montage.png"
+    cv2.imwrite(str(image_path), sheet)
+    print(json.dumps({"sequence": str(out), "frames": len(images), "image": str(image_path)}))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="torchtrack", description="Robust multiple-hypothesis 3D human tracking")
+    sub = ap.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("info", help="print a model as JSON (dof, parameters and bounds, parts, nodes, joints)")
+    p.add_argument("--model", default="human", help="human | arm | arm_left | path to a .urdf")
+    p.add_argument("--compact", action="store_true", help="one line of JSON")
+    p.set_defaults(func=cmd_info)
+    p = sub.add_parser("render", help="render poses of the model into a sequence folder and a montage image")
+    p.add_argument("--model", default="human", help="human | arm | arm_left | path to a .urdf")
+    p.add_argument("--poses", help="poses JSON (see README); default: the built-in demo poses")
+    p.add_argument("--demo", action="store_true", help="render the built-in demo poses (the default)")
+    p.add_argument("--out", required=True, help="output sequence folder (frames/, camera.json, gt.json, init.json)")
+    p.add_argument("--image", help="montage PNG path (default OUT/montage.png)")
+    p.add_argument("--camera", help="camera.json to render through (default: 50° camera at the origin)")
+    p.add_argument("--width", type=int, default=640)
+    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--fov", type=float, default=50.0, help="horizontal field of view, degrees")
+    p.add_argument("--distance", type=float, help="demo poses: root depth (m)")
+    p.add_argument("--background", help="background image (default: procedural clutter)")
+    p.add_argument("--noise", type=float, default=2.0, help="sensor noise sigma, grey levels")
+    p.add_argument("--click-noise", type=float, default=0.0, help="noise (px) on the init.json clicks")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_render)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except InputError as e:
+        print(f"torchtrack: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("torchtrack: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
