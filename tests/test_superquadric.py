@@ -7,7 +7,14 @@ import torch
 from torchtrack.model.superquadric import (deform, deform_jacobian, grid_faces, omega_grid, shape_jacobian,
                                            superquadric_points, surface)
 
-torch.set_default_dtype(torch.float64)
+
+
+@pytest.fixture(autouse=True)
+def float64_default():
+    old = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    yield
+    torch.set_default_dtype(old)
 
 
 def params(a1=0.1, a2=0.07, a3=0.2, e1=1.0, e2=1.0, tx=0.0, ty=0.0, k=0.0, al=0.0):

@@ -121,7 +121,7 @@ def cmd_render(args) -> int:
     with Progress(len(poses), "render") as bar:
         r.write_sequence(out, poses, init_noise_px=args.click_noise, progress=bar.update,
                          on_frame=images.append, labels=labels)
-    sheet = montage(images, cols=min(3, len(images)))
+    sheet = montage(images, cols=2 if len(images) in (2, 4) else 3)
     image_path = Path(args.image) if args.image else out / "montage.png"
     cv2.imwrite(str(image_path), sheet)
     print(json.dumps({"sequence": str(out), "frames": len(images), "image": str(image_path)}))

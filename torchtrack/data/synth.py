@@ -194,7 +194,7 @@ def demo_poses(layout) -> tuple[list[str], torch.Tensor]:
     side = "r" if "r_shoulder_flex" in names else "l"
 
     def pose(**deg):
-        v = {"root_tz": 4.5 if human else 2.0, "root_ty": 0.0 if human else -0.35}
+        v = {"root_tz": 4.5, "root_ty": -0.1} if human else {"root_tz": 2.4, "root_ty": 0.0, "root_tx": 0.1}
         v.update({k: (val if k.startswith("root_t") else val * D) for k, val in deg.items() if k in names})
         return layout.vector(v, dtype=torch.float32)
 

@@ -171,7 +171,7 @@ class BodyModel:
         alpha = self._alpha_off + self._alpha_sign * sp[..., 8]
         return torch.cat([sp[..., :8], alpha.unsqueeze(-1)], dim=-1)
 
-    def _local_surface(self, x: torch.Tensor, eo: torch.Tensor, part_idx: torch.Tensor):
+    def _local_surface(self, x: torch.Tensor, eo: torch.Tensor, part_idx: torch.Tensor, cache: bool = True):
         """Points and normals in the part frames, (B, M, 3) each, for Ω coordinates eo: (M, 2).
 
         When every hypothesis has the same x_d and bone lengths (tracking), the surface is built
@@ -181,7 +181,7 @@ class BodyModel:
         sp = self._shape_params(x)                                    # (B, P, 9)
         bone_len = torch.where(self._bone_col >= 0, x[:, self._bone_col.clamp_min(0)], torch.zeros_like(x[:, :1]))
         key = torch.cat([sp.flatten(1), bone_len], dim=1)             # (B, P*10)
-        shared = not x.requires_grad and (B == 1 or bool((key == key[:1]).all()))
+        shared = cache and not x.requires_grad and (B == 1 or bool((key == key[:1]).all()))
         if shared:
             c = self._shape_cache
             if c is not None and c[0] is eo and c[1].shape == key[0].shape and c[1].dtype == key.dtype \
@@ -198,11 +198,13 @@ class BodyModel:
             q, n = q.expand(B, -1, -1), n.expand(B, -1, -1)
         return q, n
 
-    def forward(self, x: torch.Tensor) -> BodyState:
+    def forward(self, x: torch.Tensor, cache: bool = True) -> BodyState:
         """Evaluate the model.
 
         Args:
             x: (B, D) parameter vectors (layout order), dtype and device of the model.
+            cache: reuse the part surfaces while x_d and the bone lengths are unchanged and the
+                same for all rows. Pass False under forward-mode autodiff or vmap.
 
         Returns:
             ``BodyState`` with part poses (B, P, 4, 4), nodes and normals (B, N, 3), joints (B, J, 3).
@@ -210,7 +212,7 @@ class BodyModel:
         x = self._check(x)
         T = self.frames(x)
         poses = T[self._part_frame].transpose(0, 1)                 # (B, P, 4, 4)
-        local, nloc = self._local_surface(x, self.node_eo, self.node_part)
+        local, nloc = self._local_surface(x, self.node_eo, self.node_part, cache)
         nodes, normals = self._rigid(poses, local, nloc, self.part_slices)
         joints = T[self._joint_frame, :, :3, 3].transpose(0, 1)
         return BodyState(poses, nodes, normals, joints, T, local)

@@ -1,0 +1,90 @@
+#!/usr/bin/env python
+"""Benchmarks of the hot operations; prints one JSON object (median milliseconds over repeats).
+
+    python scripts/bench.py [--repeats 15] [--only model,render] [--threads 2] [--device cpu]
+
+Sections:
+  model   forward pass (nodes, normals, joints) and forward + image Jacobian of x_a, human model,
+          B = 7 and B = 1000 hypotheses (target: forward + J at B = 7 under 10 ms on 2 CPU cores)
+  render  one 640x480 frame of the renderer (target: well under a second)
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+
+import torch
+
+
+def median_ms(fn, repeats: int, warmup: int = 3, sync=lambda: None) -> float:
+    for _ in range(warmup):
+        fn()
+    sync()
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        sync()
+        ts.append(time.perf_counter() - t)
+    return round(1e3 * statistics.median(ts), 3)
+
+
+def perturbed_pool(model, B, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    L = model.layout
+    x = L.vector(batch=B, dtype=model.dtype)
+    xa = L.mask("joint")
+    noise = (torch.rand(B, L.dim, generator=g, dtype=torch.float64) - 0.5) * 0.4
+    x = x + noise.to(model.dtype) * xa.to(model.dtype)
+    return L.clamp(x).to(model.device)
+
+
+def bench_model(args, sync):
+    from torchtrack import BodyModel, Camera
+    m = BodyModel("human", device=args.device)
+    cam = Camera.default(640, 480, device=args.device)
+    cols = m.layout.mask("x_a")
+    out = {"nodes": m.n_nodes, "dof_x_a": int(cols.sum())}
+    for B in (7, 1000):
+        x = perturbed_pool(m, B)
+        reps = args.repeats if B == 7 else max(3, args.repeats // 3)
+        out[f"forward_B{B}_ms"] = median_ms(lambda: m(x), reps, sync=sync)
+        out[f"forward_jacobian_B{B}_ms"] = median_ms(lambda: m.image_jacobian(x, cam, cols=cols), reps, sync=sync)
+    return out
+
+
+def bench_render(args, sync):
+    from torchtrack import Camera
+    from torchtrack.data.synth import Renderer, demo_poses
+    r = Renderer("human", Camera.default(640, 480))
+    _, poses = demo_poses(r.model.layout)
+    i = iter(range(10**9))
+    return {"render_640x480_ms": median_ms(lambda: r.render(poses[next(i) % len(poses)]),
+                                           max(3, args.repeats // 3), sync=sync)}
+
+
+SECTIONS = {"model": bench_model, "render": bench_render}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--only", default=",".join(SECTIONS), help="comma-separated sections: " + ", ".join(SECTIONS))
+    ap.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's own)")
+    ap.add_argument("--device", default="cpu")
+    args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    sync = (lambda: torch.cuda.synchronize()) if args.device.startswith("cuda") else (lambda: None)
+    res = {"torch": torch.__version__, "device": args.device, "threads": torch.get_num_threads(),
+           "machine": platform.machine(), "repeats": args.repeats}
+    for name in args.only.split(","):
+        res[name] = SECTIONS[name](args, sync)
+    print(json.dumps(res))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,141 @@
+"""BodyModel: shapes, batching, and Jacobians against autograd of the full map and finite differences."""
+import pytest
+import torch
+from helpers import random_pose
+
+from torchtrack import BodyModel, Camera, InputError
+
+
+def camera64():
+    return Camera.default(640, 480, dtype=torch.float64)
+
+
+def full_map(model, cam):
+    return lambda x: cam.project(model(x, cache=False).nodes)[0]
+
+
+@pytest.mark.parametrize("name", ["human", "arm"])
+def test_image_jacobian_matches_autograd_of_full_map(name, human64, arm64):
+    m = human64 if name == "human" else arm64
+    cam = camera64()
+    g = torch.Generator().manual_seed(11)
+    for trial in range(2):
+        x = random_pose(m, g)[None]
+        uv, depth, J, _ = m.image_jacobian(x, cam)
+        Ja = torch.autograd.functional.jacobian(full_map(m, cam), x, strategy="forward-mode",
+                                                vectorize=True)[0, :, :, 0, :]
+        assert torch.allclose(J[0], Ja, atol=1e-9, rtol=1e-9)
+        assert torch.allclose(uv, full_map(m, cam)(x))
+
+
+@pytest.mark.parametrize("name", ["human", "arm"])
+def test_image_jacobian_matches_finite_differences(name, human64, arm64):
+    m = human64 if name == "human" else arm64
+    cam = camera64()
+    g = torch.Generator().manual_seed(5)
+    x = random_pose(m, g)[None]
+    _, _, J, _ = m.image_jacobian(x, cam)
+    f = full_map(m, cam)
+    h = 1e-6
+    cols = torch.randperm(m.dim, generator=g)[:40] if m.dim > 40 else torch.arange(m.dim)
+    for c in cols.tolist():
+        e = torch.zeros_like(x)
+        e[0, c] = h
+        fd = (f(x + e) - f(x - e)) / (2 * h)
+        assert torch.allclose(J[0, :, :, c], fd[0], atol=2e-5), m.layout.names[c]
+
+
+def test_column_selection_and_batch_match_full(human64):
+    m = human64
+    cam = camera64()
+    g = torch.Generator().manual_seed(2)
+    x = random_pose(m, g, batch=3)
+    uv, depth, J, st = m.image_jacobian(x, cam)
+    cols = m.layout.mask("x_a")
+    _, _, Ja, _ = m.image_jacobian(x, cam, cols=cols)
+    assert torch.allclose(Ja, J[..., cols])
+    cols2 = m.layout.mask("x_i") | m.layout.mask("root")
+    _, _, Jb, _ = m.image_jacobian(x, cam, cols=cols2)
+    assert torch.allclose(Jb, J[..., cols2])
+    for b in range(3):
+        uv1, _, J1, _ = m.image_jacobian(x[b:b + 1], cam)
+        assert torch.allclose(uv1[0], uv[b]) and torch.allclose(J1[0], J[b], atol=1e-12)
+
+
+def test_part_jacobian_matches_finite_differences(human64):
+    m = human64
+    g = torch.Generator().manual_seed(8)
+    x = random_pose(m, g)[None]
+    S = m.part_jacobian(x)                             # (1, P, 6, D)
+    T0 = m(x).part_poses[0]
+    h = 1e-6
+    for c in range(0, m.dim, 3):
+        e = torch.zeros_like(x)
+        e[0, c] = h
+        Tp, Tm = m(x + e).part_poses[0], m(x - e).part_poses[0]
+        dt = (Tp[:, :3, 3] - Tm[:, :3, 3]) / (2 * h)
+        dR = (Tp[:, :3, :3] - Tm[:, :3, :3]) / (2 * h)
+        W = dR @ T0[:, :3, :3].transpose(-1, -2)       # [ω]×
+        w = torch.stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]], -1)
+        assert torch.allclose(S[0, :, :3, c], dt, atol=1e-6), m.layout.names[c]
+        assert torch.allclose(S[0, :, 3:, c], w, atol=1e-6), m.layout.names[c]
+
+
+def test_forward_shapes_dtype_and_batch_rows(human64):
+    m = human64
+    g = torch.Generator().manual_seed(1)
+    x = random_pose(m, g, batch=4)
+    s = m(x)
+    P, N = m.n_parts, m.n_nodes
+    assert s.part_poses.shape == (4, P, 4, 4) and s.nodes.shape == (4, N, 3) and s.normals.shape == (4, N, 3)
+    assert s.joints.shape == (4, 15, 3)
+    assert s.nodes.dtype == torch.float64
+    assert torch.allclose(s.normals.norm(dim=-1), torch.ones(4, N, dtype=torch.float64))
+    for b in range(4):
+        sb = m(x[b:b + 1])
+        assert torch.allclose(sb.nodes[0], s.nodes[b]) and torch.allclose(sb.joints[0], s.joints[b])
+    assert torch.allclose(m.joints(x), s.joints)
+    with pytest.raises(ValueError):
+        m(torch.zeros(2, m.dim + 1, dtype=torch.float64))
+
+
+def test_shared_shape_cache_follows_changes():
+    m = BodyModel("human")
+    L = m.layout
+    x = L.vector(batch=3)
+    a = m(x).nodes.clone()
+    x2 = x.clone()
+    x2[:, L.index("torso.a1")] += 0.05
+    b = m(x2).nodes
+    fresh = BodyModel("human")(x2).nodes
+    assert torch.allclose(b, fresh) and not torch.allclose(a, b)
+    x3 = x2.clone()
+    x3[1, L.index("l_thigh_length")] += 0.05            # rows differ: no sharing
+    c = m(x3).nodes
+    assert torch.allclose(c[0], b[0]) and not torch.allclose(c[1], b[1])
+
+
+def test_default_pose_geometry():
+    m = BodyModel("human")
+    j = dict(zip(m.joint_names, m.joints(m.layout.vector(batch=1))[0]))
+    assert j["head"][1] < j["thorax"][1] < j["pelvis"][1] < j["l_knee"][1] < j["l_ankle"][1]  # y down
+    height = float(j["l_ankle"][1] - j["head"][1])
+    assert 1.55 < height < 1.85
+    assert j["l_shoulder"][0] > 0 > j["r_shoulder"][0]  # facing the camera: subject's left is image right
+    nodes = m(m.layout.vector(batch=1)).nodes[0]
+    assert (nodes[:, 2] > 3.5).all()                    # all in front of the camera at the default 4 m
+
+
+def test_layout_helpers(human64):
+    L = human64.layout
+    x = L.vector({"l_elbow_flex": 1.0}, batch=2)
+    assert x.shape == (2, L.dim) and float(x[0, L.index("l_elbow_flex")]) == 1.0
+    big = torch.full((L.dim,), 1e3, dtype=torch.float64)
+    assert torch.equal(L.clamp(big), L.upper)
+    W = L.metric()
+    assert W.shape == (L.dim,) and (W > 0).all()
+    assert L.mask("x_a").sum() + L.mask("x_d").sum() + L.mask("x_i").sum() == L.dim
+    with pytest.raises(InputError, match="unknown parameter name 'nope'"):
+        L.index("nope")
+    d = L.to_dict()
+    assert d["dim"] == L.dim and len(d["parameters"]) == L.dim
