@@ -112,7 +112,7 @@ class BodyModel:
         self._shape_cols = torch.tensor([[L.index(f"{p}.{q}") for q in SHAPE_PARAMS]
                                          for p in self.part_names], **kw)  # (P, 9)
         # Nodes (grid over Ω per part, contiguous per part) and render-mesh poles.
-        eo, part_of, faces, slices, poles = [], [], [], [], []
+        eo, part_of, faces, slices, nbrs, coarse = [], [], [], [], [], []
         n0 = 0
         for i, p in enumerate(self.part_names):
             r_eta, r_om = parts[p]["resolution"]
@@ -123,6 +123,12 @@ class BodyModel:
             part_of.append(torch.full((g.shape[0],), i, dtype=torch.long, device=self.device))
             slices.append((n0, n0 + g.shape[0]))
             faces.append((i, grid_faces(ne, no), ne * no))
+            idx = torch.arange(ne * no).reshape(ne, no) + n0
+            up = torch.cat([idx[1:], idx[-1:]])            # η + 1 (the last ring keeps itself)
+            down = torch.cat([idx[:1], idx[:-1]])
+            nbrs.append(torch.stack([torch.roll(idx, 1, 1), torch.roll(idx, -1, 1), down, up], -1).reshape(-1, 4))
+            sub = idx[::2, ::2]                             # every other ring and column
+            coarse.append(sub.reshape(-1)[grid_faces(*sub.shape)[:-2 * sub.shape[1]]])
             n0 += g.shape[0]
         self.n_nodes = n0
         self.node_eo = torch.cat(eo)                    # (N, 2)
@@ -139,6 +145,10 @@ class BodyModel:
             local_to_global = torch.cat([torch.arange(s, s + nn), torch.tensor([n0 + 2 * i, n0 + 2 * i + 1])])
             fl.append(local_to_global[f])
         self.faces = torch.cat(fl).to(self.device)      # (F, 3) into the mesh vertices
+        self.node_faces = self.faces[(self.faces < n0).all(1)]  # (F', 3) grid triangles over the nodes only
+        self.node_neighbours = torch.cat(nbrs).to(self.device)  # (N, 4): ω−1, ω+1, η−1, η+1 on the part grid
+        # a quarter-resolution surface over a subset of the nodes, for occlusion z-buffers
+        self.occluder_faces = torch.cat(coarse).to(self.device)
         jspec = self.spec["joints"]
         self.joint_names = list(jspec)
         self._joint_frame = torch.tensor([f2i[jspec[j]] for j in self.joint_names], **kw)

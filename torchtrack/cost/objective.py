@@ -1,0 +1,244 @@
+"""The robust objective of eqs. 6–7, batched over a pool of hypotheses.
+
+For a pool x: (B, D), with N model nodes per hypothesis:
+
+    f(x) = (1/N) [ Σ_contour p_i + λ_f Σ_interior q_j + N_bf ν_bf + N_occ k ν + N_out ρ_out/2 ] + f_p(x)
+
+* **edge term** (eq. 7, first sum): every visible occluding-contour node i keeps all its edge
+  candidates a (``associate_edges``) with weights w_ia; with c_i = min(1, Σ_a w_ia) and
+  π_ia = w_ia / Σ_a w_ia,
+  ``p_i = ½ [ c_i Σ_a π_ia ρ(e_ia²) + (1 − c_i) ρ_out ]``, where e_ia is the distance along the
+  contour normal from the node's prediction to candidate a (W_ia = n nᵀ: only the normal
+  component is observed) and ρ_out = ρ(window²), the cost of an edge at the end of the search
+  line. A node without candidates costs ρ_out / 2 (the outlier constant); strong candidates take
+  the node's cost towards the mixture of their robust terms. This is eq. 5's ½ρ(Δr W Δrᵀ) summed
+  over the multiple assignments, with the assignments' weights normalised so that clutter near a
+  node neither adds nor removes cost by its mere count.
+* **flow term** (eq. 7, second sum): every visible interior node j, at its image point r_j(x_prev)
+  in the previous frame, moved along the observed flow: r̄_j = r_j(x_prev) + flow(r_j(x_prev)),
+  ``q_j = ½ λ_f κ_j ρ_f(|r̄_j − r_j(x)|²)`` with κ_j the flow's forward-backward consistency there.
+* **back-facing** nodes cost ν_bf, **occluded** ones k·ν (k < 1), and front-facing nodes outside
+  the image ρ_out / 2 (eq. 5).
+* **prior** f_p: a soft box keeping x_i and x_d inside their prior intervals,
+  ``½ w_p Σ ((x − hi)₊² + (lo − x)₊²) / scale²``, plus an optional Gaussian ``½ (x − μ)ᵀ P (x − μ)``.
+
+``edge_only=True`` drops the flow term, for scoring sampled hypotheses (§4.2). With
+``linearize=True`` the result also holds the residual blocks, their coefficients and Jacobians,
+which the optimiser turns into g and H (eqs. 8–10).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+
+from ..camera import Camera
+from ..image import FrameFeatures
+from ..model import BodyModel
+from .association import EdgeAssociation, associate_edges
+from .robust import robust
+from .visibility import Visibility, visibility
+
+
+@dataclass
+class CostConfig:
+    """Parameters of the objective (defaults in brackets are for 640×480 frames).
+
+    Attributes:
+        robust: ``lorentzian`` (eq. 2), ``leclerc`` (eq. 3) or ``gaussian``, for the edge term.
+        sigma_edge: σ of the edge term (pixels). nu: ν, the outlier level.
+        window: half-length of the line search (pixels); samples: points on the line.
+        edge_threshold: minimum candidate strength (units of the frame's edge scale).
+        mb_floor: β, weight of an edge off any motion boundary (1: ignore the map).
+        robust_flow, sigma_flow: ρ and σ (pixels) of the flow term; flow_weight: λ_f.
+        nu_bf: ν_bf, the cost of a back-facing node (eq. 5: ν).
+        k_occ: k < 1, an occluded node costs k ν.
+        occlusion_scale, occlusion_tol: z-buffer resolution (fraction of the image) and depth
+            margin (m) of the occlusion test.
+        prior_weight: w_p of the soft prior box on x_i and x_d.
+    """
+
+    robust: str = "lorentzian"
+    sigma_edge: float = 2.0
+    nu: float = 1.0
+    window: float = 10.0
+    samples: int = 21
+    edge_threshold: float = 0.15
+    mb_floor: float = 0.5
+    robust_flow: str = "lorentzian"
+    sigma_flow: float = 2.0
+    flow_weight: float = 1.0
+    nu_bf: float = 1.0
+    k_occ: float = 0.5
+    occlusion_scale: float = 0.25
+    occlusion_tol: float = 0.02
+    prior_weight: float = 1.0
+
+
+@dataclass
+class EdgeBlock:
+    """Linearised edge term: K contour nodes and their C candidates.
+
+    Attributes:
+        assoc: the association (node indices, directions, candidates).
+        residual: (C,) e_ia at the linearisation point (signed pixels along the normal), one per
+            candidate; ``assoc.owner`` maps candidates to their contour node.
+        coeff: (C,) c_i π_ia; the term is ½ Σ coeff ρ(e²) plus constants.
+        jacobian: (K, Dc) ∂e/∂x per contour node (the same for all its candidates), or None.
+    """
+
+    assoc: EdgeAssociation
+    residual: torch.Tensor
+    coeff: torch.Tensor
+    jacobian: torch.Tensor | None = None
+
+
+@dataclass
+class FlowBlock:
+    """Linearised flow term: M interior nodes, 2D residuals r̄ − r(x).
+
+    Attributes:
+        batch, node: (M,) indices; residual: (M, 2); coeff: (M,) λ_f κ (flow consistency);
+        jacobian: (M, 2, Dc) ∂(r̄ − r)/∂x = −∂r/∂x, or None.
+    """
+
+    batch: torch.Tensor
+    node: torch.Tensor
+    residual: torch.Tensor
+    coeff: torch.Tensor
+    jacobian: torch.Tensor | None = None
+
+
+@dataclass
+class CostResult:
+    """Cost of a pool. ``cost``: (B,); ``terms``: name → (B,) (already divided by N)."""
+
+    cost: torch.Tensor
+    terms: dict
+    visibility: Visibility
+    edge: EdgeBlock
+    flow: FlowBlock | None
+    n_nodes: int
+    rho_out: float
+    cols: torch.Tensor | None = None
+    state: object = field(default=None, repr=False)
+
+
+class Objective:
+    """The cost of hypotheses against one frame.
+
+    Args:
+        model: the body model; camera: the calibrated camera.
+        features: this frame's ``FrameFeatures``.
+        config: ``CostConfig``.
+        x_prev: (B, D) or (1, D), the hypotheses' poses in the previous frame (for the flow term;
+            None or features without flow: no flow term).
+        prior_mean, prior_precision: (D,) or (B, D): optional Gaussian prior on x.
+    """
+
+    def __init__(self, model: BodyModel, camera: Camera, features: FrameFeatures, config: CostConfig | None = None,
+                 x_prev: torch.Tensor | None = None, prior_mean: torch.Tensor | None = None,
+                 prior_precision: torch.Tensor | None = None):
+        self.model, self.camera, self.features = model, camera.to(dtype=model.dtype, device=model.device), features
+        self.cfg = config or CostConfig()
+        self.rho = robust(self.cfg.robust)
+        self.rho_f = robust(self.cfg.robust_flow)
+        self.maps = features.stack(["gx", "gy", "motion_boundary"]).to(model.dtype)
+        L = model.layout
+        kw = dict(dtype=model.dtype, device=model.device)
+        self.soft = (L.mask("x_i") | L.mask("x_d")).to(model.device)
+        self.plo, self.phi = L.prior_lower.to(**kw), L.prior_upper.to(**kw)
+        self.pscale = L.scale.to(**kw)
+        self.prior_mean = None if prior_mean is None else prior_mean.to(**kw)
+        self.prior_precision = None if prior_precision is None else prior_precision.to(**kw)
+        s = torch.tensor(self.cfg.window ** 2, **kw)
+        self.rho_out = float(self.rho(s, self.cfg.sigma_edge, self.cfg.nu).rho)
+        self.prev_uv = None
+        if x_prev is not None and features.has_flow:
+            with torch.no_grad():
+                uvp, _ = self.camera.project(model(x_prev.to(**kw)).nodes)          # (Bp, N, 2)
+            self.prev_uv = uvp
+            self.flow_target, self.flow_conf = features.flow_consistency(uvp)
+
+    # ------------------------------------------------------------------ prior
+    def prior(self, x: torch.Tensor) -> torch.Tensor:
+        """f_p(x): (B,)."""
+        over = ((x - self.phi).clamp_min(0) + (self.plo - x).clamp_min(0)) / self.pscale
+        f = 0.5 * self.cfg.prior_weight * (over * over * self.soft).sum(-1)
+        if self.prior_mean is not None:
+            d = x - self.prior_mean
+            f = f + 0.5 * (d * d * self.prior_precision).sum(-1)
+        return f
+
+    def prior_gradient_hessian(self, x: torch.Tensor):
+        """∇f_p (B, D) and the diagonal of ∇²f_p (B, D) (both terms are separable)."""
+        hi, lo = x > self.phi, x < self.plo
+        w = self.cfg.prior_weight * self.soft / self.pscale**2
+        g = w * ((x - self.phi) * hi + (x - self.plo) * lo)
+        h = w * (hi | lo)
+        if self.prior_mean is not None:
+            g = g + self.prior_precision * (x - self.prior_mean)
+            h = h + self.prior_precision.expand_as(x)
+        return g, h
+
+    # --------------------------------------------------------------- the cost
+    def __call__(self, x: torch.Tensor, edge_only: bool = False) -> torch.Tensor:
+        """(B,) cost of the pool x: (B, D)."""
+        return self.evaluate(x, edge_only=edge_only).cost
+
+    def edge_cost(self, x: torch.Tensor) -> torch.Tensor:
+        """(B,) the edge-only cost for scoring sampled hypotheses (§4.2)."""
+        return self.evaluate(x, edge_only=True).cost
+
+    def evaluate(self, x: torch.Tensor, edge_only: bool = False, linearize: bool = False,
+                 cols: torch.Tensor | None = None) -> CostResult:
+        """Cost terms of x: (B, D); with ``linearize``, residual blocks and their Jacobians
+        with respect to the columns ``cols`` (a (D,) bool mask, default all)."""
+        m, cam, cfg = self.model, self.camera, self.cfg
+        x = m._check(x)
+        B, N = x.shape[0], m.n_nodes
+        if linearize:
+            uv, depth, J, st = m.image_jacobian(x, cam, cols=cols)
+        else:
+            st = m(x)
+            uv, depth = cam.project(st.nodes)
+            J = None
+        vis = visibility(st.nodes, st.normals, uv, depth, m, cam, cfg.occlusion_scale, cfg.occlusion_tol)
+
+        # ---- edge term
+        b, n = torch.nonzero(vis.contour, as_tuple=True)
+        A = cam.project_jacobian(st.nodes[b, n])                                  # (K, 2, 3)
+        d = (A @ st.normals[b, n].unsqueeze(-1)).squeeze(-1)
+        d = d / d.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+        assoc = associate_edges(self.features, uv[b, n], d, b, n, cfg.window, cfg.samples, cfg.edge_threshold,
+                                cfg.mb_floor, self.maps)
+        wsum = assoc.per_node(assoc.weight)                                        # (K,)
+        c = wsum.clamp(max=1.0)
+        coeff = (c / wsum.clamp_min(1e-12))[assoc.owner] * assoc.weight              # c_i π_ia, (C,)
+        e = assoc.offset
+        r = self.rho(e * e, cfg.sigma_edge, cfg.nu).rho
+        p = 0.5 * (assoc.per_node(coeff * r) + (1 - c) * self.rho_out)              # (K,)
+        edge = x.new_zeros(B).index_add_(0, b, p)
+        edge_blk = EdgeBlock(assoc, e, coeff, None)
+        if J is not None:
+            edge_blk.jacobian = -(d.unsqueeze(1) @ J[b, n]).squeeze(1)               # (K, Dc), per node
+
+        n_bf = vis.back.sum(-1).to(x.dtype)
+        n_occ = vis.occluded.sum(-1).to(x.dtype)
+        n_out = vis.outside.sum(-1).to(x.dtype)
+        terms = {"edge": edge / N, "back": n_bf * cfg.nu_bf * cfg.nu / N,
+                 "occluded": n_occ * cfg.k_occ * cfg.nu / N, "outside": n_out * 0.5 * self.rho_out / N}
+
+        # ---- flow term
+        flow_blk = None
+        if not edge_only and self.prev_uv is not None:
+            bj, nj = torch.nonzero(vis.interior, as_tuple=True)
+            pb = bj if self.flow_target.shape[0] == B else torch.zeros_like(bj)
+            res = self.flow_target[pb, nj] - uv[bj, nj]                             # (M, 2)
+            wf = cfg.flow_weight * self.flow_conf[pb, nj]
+            q = 0.5 * wf * self.rho_f((res * res).sum(-1), cfg.sigma_flow, cfg.nu).rho
+            terms["flow"] = x.new_zeros(B).index_add_(0, bj, q) / N
+            flow_blk = FlowBlock(bj, nj, res, wf, None if J is None else -J[bj, nj])
+        terms["prior"] = self.prior(x)
+        cost = sum(terms.values())
+        return CostResult(cost, terms, vis, edge_blk, flow_blk, N, self.rho_out, cols, st)

@@ -1,0 +1,54 @@
+"""Robust radial error distributions ρ(s, σ), with ρ' and ρ'' in one call (§3.1, eqs. 2–3).
+
+Every ρ here is an increasing function of the squared (weighted) error ``s = Δrᵀ W Δr`` with
+``ρ(0) = 0`` and ``ρ'(0) = ν / σ²``: a central peak of width σ and a background of outliers of
+level ν. Derivatives are with respect to s.
+
+* ``lorentzian``  ρ = ν log(1 + s/σ²)                                  (eq. 2)
+* ``leclerc``     ρ = ν (1 − exp(−s/σ²))                               (eq. 3)
+* ``gaussian``    ρ = ν s/σ²  (the non-robust least-squares reference)
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+
+
+class Rho(NamedTuple):
+    """ρ(s) and its first and second derivatives with respect to s, each shaped like s."""
+
+    rho: torch.Tensor
+    d1: torch.Tensor
+    d2: torch.Tensor
+
+
+def lorentzian(s: torch.Tensor, sigma: float | torch.Tensor = 1.0, nu: float | torch.Tensor = 1.0) -> Rho:
+    """Lorentzian, eq. 2: ρ = ν log(1 + s/σ²)."""
+    a = 1.0 / (sigma * sigma)
+    u = 1.0 + s * a
+    return Rho(nu * torch.log(u), nu * a / u, -nu * a * a / (u * u))
+
+
+def leclerc(s: torch.Tensor, sigma: float | torch.Tensor = 1.0, nu: float | torch.Tensor = 1.0) -> Rho:
+    """Leclerc, eq. 3: ρ = ν (1 − exp(−s/σ²))."""
+    a = 1.0 / (sigma * sigma)
+    e = torch.exp(-s * a)
+    return Rho(nu * (1.0 - e), nu * a * e, -nu * a * a * e)
+
+
+def gaussian(s: torch.Tensor, sigma: float | torch.Tensor = 1.0, nu: float | torch.Tensor = 1.0) -> Rho:
+    """Quadratic: ρ = ν s/σ² (ρ'' = 0)."""
+    a = nu / (sigma * sigma)
+    return Rho(a * s, torch.full_like(s, 1.0) * a, torch.zeros_like(s))
+
+
+ROBUST = {"lorentzian": lorentzian, "leclerc": leclerc, "gaussian": gaussian}
+
+
+def robust(name: str):
+    """The ρ function called ``name`` (``lorentzian``, ``leclerc`` or ``gaussian``)."""
+    try:
+        return ROBUST[name]
+    except KeyError:
+        raise ValueError(f"unknown error distribution '{name}' (known: {', '.join(ROBUST)})") from None

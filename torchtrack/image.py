@@ -1,0 +1,203 @@
+"""Frame descriptors (§3.2): everything the cost reads from the pixels, computed once per frame.
+
+* grey image smoothed with a Gaussian (kornia), Sobel gradient, its magnitude and orientation;
+* dense optical flow between the previous and this frame, forward and backward (OpenCV DIS);
+* an outlier map from forward-backward inconsistency;
+* a motion-boundary map from flow discontinuities and the outlier map, smoothed (Fig. 2).
+
+All maps are (H, W) tensors on ``FeatureConfig.device``; ``sample`` reads any of them at
+sub-pixel image points, batched.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import cv2
+import kornia
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+DIS_PRESETS = {"ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST, "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
+               "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM}
+
+
+@dataclass
+class FeatureConfig:
+    """Options of the frame descriptors.
+
+    Attributes:
+        sigma: Gaussian smoothing of the grey image before Sobel (pixels).
+        flow_preset: DIS preset, ``ultrafast``, ``fast`` or ``medium``.
+        fb_threshold: forward-backward inconsistency (pixels) at which a flow vector is an
+            outlier with weight 1 − e⁻¹ ≈ 0.63 (the outlier map is 1 − exp(−(err/threshold)²)).
+        mb_flow_scale: flow gradient (pixels of flow per pixel) at which the flow-discontinuity
+            part of the motion-boundary map reaches 0.63.
+        mb_sigma: Gaussian smoothing of the motion-boundary map (pixels).
+        edge_quantile: the edge strength of this quantile of the frame's pixels is the edge
+            scale; candidate strengths are measured in units of it.
+        device, dtype: of the maps.
+    """
+
+    sigma: float = 1.5
+    flow_preset: str = "ultrafast"
+    fb_threshold: float = 1.0
+    mb_flow_scale: float = 0.3
+    mb_sigma: float = 3.0
+    edge_quantile: float = 0.98
+    device: str | torch.device = "cpu"
+    dtype: torch.dtype = torch.float32
+
+
+def _kernel(sigma: float) -> int:
+    """Odd Gaussian kernel size covering ±2.5σ."""
+    return 2 * int(np.ceil(2.5 * sigma)) + 1
+
+
+def to_grey(image: np.ndarray) -> np.ndarray:
+    """BGR or grey uint8 image → grey uint8 (H, W)."""
+    if image.ndim == 3:
+        return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    return image
+
+
+@dataclass
+class FrameFeatures:
+    """Descriptors of one frame (all (H, W) tensors unless said).
+
+    Attributes:
+        smooth: Gaussian-smoothed grey image in [0, 1].
+        gx, gy: Sobel derivatives of ``smooth`` (per pixel, kornia-normalised).
+        magnitude, orientation: gradient magnitude and angle (radians).
+        edge_scale: () tensor, the ``edge_quantile`` of the magnitude.
+        flow_fw: (H, W, 2) or None, flow from the previous frame to this one, at previous-frame
+            pixels: prev(p) ≈ this(p + flow_fw(p)).
+        flow_bw: (H, W, 2) or None, flow from this frame to the previous one, at this frame's pixels.
+        outlier: forward-backward inconsistency in [0, 1] at this frame's pixels (zeros without flow).
+        motion_boundary: smoothed motion-boundary map in [0, 1] (ones without flow: no motion
+            information, so no edge is down-weighted).
+    """
+
+    smooth: torch.Tensor
+    gx: torch.Tensor
+    gy: torch.Tensor
+    magnitude: torch.Tensor
+    orientation: torch.Tensor
+    edge_scale: torch.Tensor
+    outlier: torch.Tensor
+    motion_boundary: torch.Tensor
+    flow_fw: torch.Tensor | None = None
+    flow_bw: torch.Tensor | None = None
+    config: FeatureConfig = field(default_factory=FeatureConfig)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height)."""
+        return self.smooth.shape[1], self.smooth.shape[0]
+
+    @property
+    def has_flow(self) -> bool:
+        return self.flow_fw is not None
+
+    def stack(self, names) -> torch.Tensor:
+        """(1, C, H, W) of the named maps (``flow_fw`` counts as two channels)."""
+        chans = []
+        for n in names:
+            m = getattr(self, n)
+            chans.extend([m[..., 0], m[..., 1]] if m.ndim == 3 else [m])
+        return torch.stack(chans).unsqueeze(0)
+
+    def flow_consistency(self, uv_prev: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Where previous-frame points uv_prev (..., 2) move, and how reliably.
+
+        Returns:
+            moved (..., 2) = uv_prev + flow_fw(uv_prev), and confidence (...) in [0, 1]:
+            ``exp(−(e / fb_threshold)²)`` with e the forward-backward inconsistency
+            |flow_fw(p) + flow_bw(p + flow_fw(p))|, zero for points outside the image.
+        """
+        fw = self.sample(self.stack(["flow_fw"]), uv_prev)
+        moved = uv_prev + fw
+        bw = self.sample(self.stack(["flow_bw"]), moved)
+        e = (fw + bw).norm(dim=-1) / self.config.fb_threshold
+        W, H = self.size
+        inside = (uv_prev[..., 0] >= 0) & (uv_prev[..., 0] <= W - 1) & (uv_prev[..., 1] >= 0) & (uv_prev[..., 1] <= H - 1)
+        return moved, torch.exp(-e * e) * inside
+
+    def sample(self, maps: torch.Tensor, uv: torch.Tensor) -> torch.Tensor:
+        """Bilinear samples of maps (1, C, H, W) at pixels uv (..., 2) → (..., C); zero outside."""
+        W, H = self.size
+        shape = uv.shape[:-1]
+        g = uv.reshape(1, -1, 1, 2).to(maps.dtype)
+        g = torch.stack([g[..., 0] * (2.0 / (W - 1)) - 1.0, g[..., 1] * (2.0 / (H - 1)) - 1.0], -1)
+        out = F.grid_sample(maps, g, mode="bilinear", padding_mode="zeros", align_corners=True)
+        return out[0, :, :, 0].transpose(0, 1).reshape(*shape, maps.shape[1])
+
+
+def _flow_gradient_magnitude(flow: torch.Tensor) -> torch.Tensor:
+    """sqrt(|∇u|² + |∇v|²) of a flow field (H, W, 2) by central differences (borders replicated)."""
+    f = torch.nn.functional.pad(flow.permute(2, 0, 1).unsqueeze(0), (1, 1, 1, 1), mode="replicate")[0]
+    dx = 0.5 * (f[:, 1:-1, 2:] - f[:, 1:-1, :-2])
+    dy = 0.5 * (f[:, 2:, 1:-1] - f[:, :-2, 1:-1])
+    return (dx * dx + dy * dy).sum(0).sqrt()
+
+
+@lru_cache(maxsize=8)
+def _dis(preset: str):
+    return cv2.DISOpticalFlow_create(DIS_PRESETS[preset])
+
+
+@lru_cache(maxsize=4)
+def _pixel_grid(H: int, W: int) -> np.ndarray:
+    gx, gy = np.meshgrid(np.arange(W, dtype=np.float32), np.arange(H, dtype=np.float32))
+    return np.stack([gx, gy], -1)
+
+
+def _inconsistency(a: np.ndarray, b: np.ndarray, threshold: float) -> np.ndarray:
+    """Soft outlier map 1 − exp(−(|a(p) + b(p + a(p))| / threshold)²) of flow a against flow b."""
+    d = a + cv2.remap(b, _pixel_grid(*a.shape[:2]) + a, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    e = cv2.magnitude(*cv2.split(d)) * (1.0 / threshold)
+    return 1.0 - cv2.exp(-e * e)
+
+
+def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
+                     config: FeatureConfig | None = None) -> FrameFeatures:
+    """Descriptors of ``image`` (BGR or grey uint8 (H, W[, 3])), with flow from ``prev`` if given."""
+    cfg = config or FeatureConfig()
+    grey = to_grey(image)
+    H, W = grey.shape
+    kw = dict(device=cfg.device, dtype=cfg.dtype)
+    g = torch.from_numpy(grey.astype(np.float32) * np.float32(1 / 255)).to(**kw)[None, None]
+    k = _kernel(cfg.sigma)
+    smooth = kornia.filters.gaussian_blur2d(g, (k, k), (cfg.sigma, cfg.sigma))
+    grad = kornia.filters.spatial_gradient(smooth, mode="sobel", normalized=True)[0, 0]   # (2, H, W)
+    gx, gy = grad[0], grad[1]
+    mag = torch.sqrt(gx * gx + gy * gy)
+    ori = torch.atan2(gy, gx)
+    sub = mag[::4, ::4].reshape(-1)
+    edge_scale = torch.kthvalue(sub, max(1, int(cfg.edge_quantile * sub.numel()))).values.clamp_min(1e-4)
+    outlier = torch.zeros(H, W, **kw)
+    mb = torch.ones(H, W, **kw)
+    ffw = fbw = None
+    if prev is not None:
+        pg = to_grey(prev)
+        if pg.shape != grey.shape:
+            raise ValueError(f"previous frame is {pg.shape[1]}x{pg.shape[0]}, this one {W}x{H}")
+        if cfg.flow_preset not in DIS_PRESETS:
+            raise ValueError(f"unknown DIS preset '{cfg.flow_preset}' (known: {', '.join(DIS_PRESETS)})")
+        dis = _dis(cfg.flow_preset)
+        fw = dis.calc(pg, grey, None)                                             # at prev pixels
+        bw = dis.calc(grey, pg, None)                                             # at this frame's pixels
+        out_cur = _inconsistency(bw, fw, cfg.fb_threshold)
+        to_t = lambda a: torch.from_numpy(a).to(**kw)  # noqa: E731
+        ffw, fbw, outlier = to_t(fw), to_t(bw), to_t(out_cur)
+        gm = _flow_gradient_magnitude(fbw) / cfg.mb_flow_scale
+        raw = torch.maximum(1.0 - torch.exp(-gm * gm), outlier)[None, None]
+        # smooth at half resolution (the map is smooth by construction), then upsample
+        half = F.avg_pool2d(raw, 2, ceil_mode=True)
+        hs = cfg.mb_sigma / 2
+        km = _kernel(hs)
+        mbs = F.interpolate(kornia.filters.gaussian_blur2d(half, (km, km), (hs, hs)), scale_factor=2.0,
+                            mode="bilinear", align_corners=False)[0, 0, :H, :W]
+        mb = (2.0 * mbs).clamp(0, 1)   # a boundary band a few pixels wide reaches 1 after smoothing
+    return FrameFeatures(smooth[0, 0], gx, gy, mag, ori, edge_scale, outlier, mb, ffw, fbw, cfg)
