@@ -83,18 +83,6 @@ def load_poses(path, layout):
     return torch.stack(out).float()
 
 
-def montage(images, cols: int = 3) -> np.ndarray:
-    """Tile equal-size images into a grid (blank cells are black)."""
-    h, w = images[0].shape[:2]
-    rows = math.ceil(len(images) / cols)
-    cols = min(cols, len(images))
-    out = np.zeros((rows * h, cols * w, 3), np.uint8)
-    for i, im in enumerate(images):
-        r, c = divmod(i, cols)
-        out[r * h:(r + 1) * h, c * w:(c + 1) * w] = im
-    return out
-
-
 def cmd_render(args) -> int:
     import cv2
 
@@ -121,10 +109,104 @@ def cmd_render(args) -> int:
     with Progress(len(poses), "render") as bar:
         r.write_sequence(out, poses, init_noise_px=args.click_noise, progress=bar.update,
                          on_frame=images.append, labels=labels)
-    sheet = montage(images, cols=2 if len(images) in (2, 4) else 3)
+    from .viz import grid
+    sheet = grid(images, cols=2 if len(images) in (2, 4) else 3)
     image_path = Path(args.image) if args.image else out / "montage.png"
     cv2.imwrite(str(image_path), sheet)
     print(json.dumps({"sequence": str(out), "frames": len(images), "image": str(image_path)}))
+    return 0
+
+
+def _features_of(seq, i, args):
+    from .image import FeatureConfig, compute_features
+    if not 0 <= i < len(seq):
+        raise InputError(f"frame {i} out of range (the sequence has {len(seq)} frames)", seq.path, "--frame")
+    frames = list(seq.frames(max(0, i - 1), i + 1))
+    cfg = FeatureConfig(sigma=args.sigma, flow_preset=args.flow_preset)
+    prev = frames[0] if i > 0 else None
+    return frames[-1], compute_features(frames[-1], prev, cfg)
+
+
+def cmd_features(args) -> int:
+    import time
+
+    import cv2
+
+    from .data.sequence import Sequence
+    from .viz import feature_images, grid
+    seq = Sequence(args.seq, video=args.video, camera=args.camera)
+    t = time.perf_counter()
+    frame, f = _features_of(seq, args.frame, args)
+    ms = 1e3 * (time.perf_counter() - t)
+    imgs = feature_images(f, frame)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, img in imgs.items():
+        cv2.imwrite(str(out / f"{name}.png"), img)
+        written.append(str(out / f"{name}.png"))
+    order = [k for k in ("original", "motion_boundary", "edges", "flow_x", "flow", "outlier") if k in imgs]
+    cv2.imwrite(str(out / "figure2.png"), grid([imgs[k] for k in order], cols=3))
+    print(json.dumps({"frame": args.frame, "flow": f.has_flow, "edge_scale": float(f.edge_scale),
+                      "milliseconds": round(ms, 2), "images": written + [str(out / "figure2.png")]}))
+    return 0
+
+
+def _poses_of(seq_path: Path, model, pose_file=None):
+    from .data.sequence import _read_json
+    import torch
+    if pose_file:
+        return load_poses(pose_file, model.layout)
+    p = Path(seq_path) / "poses.json"
+    d = _read_json(p, "poses (give --pose for a sequence without poses.json)")
+    names = d.get("names")
+    if names != model.layout.names:
+        raise InputError(f"parameter names do not match the '{model.name}' model", p, "names")
+    try:
+        return torch.tensor(d["poses"], dtype=torch.float32)
+    except (KeyError, TypeError, ValueError):
+        raise InputError("expected T x D numbers", p, "poses") from None
+
+
+def cmd_cost_slice(args) -> int:
+    import cv2
+    import numpy as np
+    import torch
+
+    from .cost import CostConfig, Objective
+    from .data.sequence import Sequence
+    from .model import BodyModel
+    from .viz import line_plot
+    seq = Sequence(args.seq, video=args.video, camera=args.camera)
+    model = BodyModel(args.model)
+    poses = _poses_of(seq.path, model, args.pose)
+    i = args.frame
+    if not 0 <= i < len(poses):
+        raise InputError(f"no pose for frame {i} ({len(poses)} poses)", args.pose or seq.path / "poses.json")
+    frame, f = _features_of(seq, i, args)
+    x_prev = poses[i - 1:i] if i > 0 and f.has_flow else None
+    obj = Objective(model, seq.camera, f, CostConfig(robust=args.robust), x_prev=x_prev)
+    L = model.layout
+    names = args.param.split(",")
+    for n in names:
+        L.index(n)
+    delta = np.linspace(-args.range, args.range, args.steps)
+    curves, out = {}, {}
+    for n in names:
+        j = L.index(n)
+        angle = L.kinds[j] in ("joint", "root") and not n.startswith("root_t")
+        d = np.radians(delta) if angle else delta / 100.0          # degrees, or centimetres
+        x = poses[i].expand(len(d), -1).clone()
+        x[:, j] = x[:, j] + torch.tensor(d, dtype=x.dtype)
+        x = L.clamp(x)
+        c = (obj.edge_cost(x) if args.edge_only else obj(x)).double().numpy()
+        curves[n] = c
+        out[n] = {"delta": delta.round(4).tolist(), "unit": "deg" if angle else "cm", "cost": c.round(6).tolist(),
+                  "argmin": float(delta[int(np.argmin(c))])}
+    img = line_plot(delta, curves, title=f"cost through frame {i}'s pose ({args.robust})",
+                    xlabel="offset (deg, or cm for translations)", ylabel="f(x)", vlines=(0.0,))
+    cv2.imwrite(str(args.out), img)
+    print(json.dumps({"plot": str(args.out), "slices": out}))
     return 0
 
 
@@ -151,6 +233,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--click-noise", type=float, default=0.0, help="noise (px) on the init.json clicks")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=cmd_render)
+
+    def seq_args(p):
+        p.add_argument("seq", help="sequence folder")
+        p.add_argument("--video", help="video file instead of SEQ/frames or SEQ/video.*")
+        p.add_argument("--camera", help="camera.json instead of SEQ/camera.json")
+        p.add_argument("--frame", type=int, default=1, help="frame index (flow needs frame >= 1)")
+        p.add_argument("--sigma", type=float, default=1.5, help="Gaussian smoothing before Sobel (pixels)")
+        p.add_argument("--flow-preset", default="ultrafast", choices=["ultrafast", "fast", "medium"])
+
+    p = sub.add_parser("features", help="write images of a frame's descriptors (like the paper's Fig. 2)")
+    seq_args(p)
+    p.add_argument("--out", required=True, help="output folder")
+    p.set_defaults(func=cmd_features)
+    p = sub.add_parser("cost-slice", help="plot the cost along parameters through a pose (like Figs. 5-6)")
+    seq_args(p)
+    p.add_argument("--model", default="human")
+    p.add_argument("--param", required=True, help="parameter name(s), comma-separated")
+    p.add_argument("--pose", help="poses JSON (default SEQ/poses.json of a rendered sequence)")
+    p.add_argument("--range", type=float, default=20.0, help="half-range: degrees for angles, cm for translations")
+    p.add_argument("--steps", type=int, default=41)
+    p.add_argument("--robust", default="lorentzian", choices=["lorentzian", "leclerc", "gaussian"])
+    p.add_argument("--edge-only", action="store_true", help="the edge-only cost used to score samples")
+    p.add_argument("--out", required=True, help="output PNG")
+    p.set_defaults(func=cmd_cost_slice)
     return ap
 
 

@@ -5,20 +5,23 @@ For a pool x: (B, D), with N model nodes per hypothesis:
     f(x) = (1/N) [ Σ_contour p_i + λ_f Σ_interior q_j + N_bf ν_bf + N_occ k ν + N_out ρ_out/2 ] + f_p(x)
 
 * **edge term** (eq. 7, first sum): every visible occluding-contour node i keeps all its edge
-  candidates a (``associate_edges``) with weights w_ia; with c_i = min(1, Σ_a w_ia) and
-  π_ia = w_ia / Σ_a w_ia,
-  ``p_i = ½ [ c_i Σ_a π_ia ρ(e_ia²) + (1 − c_i) ρ_out ]``, where e_ia is the distance along the
-  contour normal from the node's prediction to candidate a (W_ia = n nᵀ: only the normal
-  component is observed) and ρ_out = ρ(window²), the cost of an edge at the end of the search
-  line. A node without candidates costs ρ_out / 2 (the outlier constant); strong candidates take
-  the node's cost towards the mixture of their robust terms. This is eq. 5's ½ρ(Δr W Δrᵀ) summed
-  over the multiple assignments, with the assignments' weights normalised so that clutter near a
-  node neither adds nor removes cost by its mere count.
+  candidates a (``associate_edges``), each at signed distance e_ia along the contour normal from
+  the node's prediction (W_ia = n nᵀ: only the normal component is observed) and with weight
+  w_ia ∈ [0, 1] (edge strength × motion-boundary map). A candidate costs
+  q_ia = ρ(e_ia²) + β (1 − w_ia) ρ_out, the outlier option costs ρ_out = ρ(window²) (an edge at
+  the end of the search line), and the node costs the expectation under a soft assignment,
+  ``p_i = ½ Σ_a π_ia q_ia`` with π = softmax(−q/T) over its candidates and the outlier.
+  This is eq. 5's ½ρ(Δr W Δrᵀ) over all the node's assignments, with the assignments' weights
+  made responsibilities (as in EM or PDA): two edges a few pixels apart make two minima, not one
+  between them, clutter neither adds nor removes cost by its count, a weak edge costs more than
+  a strong one at the same distance, and a node without candidates costs ρ_out / 2. The
+  optimiser holds the π fixed within an iteration, like the association.
 * **flow term** (eq. 7, second sum): every visible interior node j, at its image point r_j(x_prev)
   in the previous frame, moved along the observed flow: r̄_j = r_j(x_prev) + flow(r_j(x_prev)),
   ``q_j = ½ λ_f κ_j ρ_f(|r̄_j − r_j(x)|²)`` with κ_j the flow's forward-backward consistency there.
-* **back-facing** nodes cost ν_bf, **occluded** ones k·ν (k < 1), and front-facing nodes outside
-  the image ρ_out / 2 (eq. 5).
+* **back-facing** nodes cost ν_bf, **occluded** ones k·ν_node (k < 1), and front-facing nodes
+  outside the image ν_node, where ν_node = ρ_out / 2 is the cost of an unmatched node (eq. 5's
+  outlier level ν); ν_bf = 0.5 ν_node by default (a back-facing node is self-occluded).
 * **prior** f_p: a soft box keeping x_i and x_d inside their prior intervals,
   ``½ w_p Σ ((x − hi)₊² + (lo − x)₊²) / scale²``, plus an optional Gaussian ``½ (x − μ)ᵀ P (x − μ)``.
 
@@ -51,11 +54,14 @@ class CostConfig:
         edge_threshold: minimum candidate strength (units of the frame's edge scale).
         mb_floor: β, weight of an edge off any motion boundary (1: ignore the map).
         robust_flow, sigma_flow: ρ and σ (pixels) of the flow term; flow_weight: λ_f.
-        nu_bf: ν_bf, the cost of a back-facing node (eq. 5: ν).
-        k_occ: k < 1, an occluded node costs k ν.
+        nu_bf: a back-facing node costs nu_bf · ν_node, where ν_node = ρ_out / 2 is the cost of an
+            unmatched node (the outlier level of eq. 5; for Leclerc ν_node ≈ ν/2).
+        k_occ: k < 1, an occluded node costs k · ν_node.
         occlusion_scale, occlusion_tol: z-buffer resolution (fraction of the image) and depth
             margin (m) of the occlusion test.
         prior_weight: w_p of the soft prior box on x_i and x_d.
+        weak_edge_cost: β, a candidate of weight w costs ρ(e²) + β (1 − w) ρ_out.
+        assign_temperature: T (units of ν) of the soft assignment over a node's candidates.
     """
 
     robust: str = "lorentzian"
@@ -66,13 +72,15 @@ class CostConfig:
     edge_threshold: float = 0.15
     mb_floor: float = 0.5
     robust_flow: str = "lorentzian"
-    sigma_flow: float = 2.0
-    flow_weight: float = 1.0
-    nu_bf: float = 1.0
+    sigma_flow: float = 3.0
+    flow_weight: float = 0.5
+    nu_bf: float = 0.5
     k_occ: float = 0.5
     occlusion_scale: float = 0.25
     occlusion_tol: float = 0.02
     prior_weight: float = 1.0
+    weak_edge_cost: float = 1.0
+    assign_temperature: float = 0.5
 
 
 @dataclass
@@ -203,7 +211,8 @@ class Objective:
             st = m(x)
             uv, depth = cam.project(st.nodes)
             J = None
-        vis = visibility(st.nodes, st.normals, uv, depth, m, cam, cfg.occlusion_scale, cfg.occlusion_tol)
+        buried = m.inside_neighbours(x, st)
+        vis = visibility(st.nodes, st.normals, uv, depth, m, cam, cfg.occlusion_scale, cfg.occlusion_tol, buried)
 
         # ---- edge term
         b, n = torch.nonzero(vis.contour, as_tuple=True)
@@ -212,12 +221,22 @@ class Objective:
         d = d / d.norm(dim=-1, keepdim=True).clamp_min(1e-12)
         assoc = associate_edges(self.features, uv[b, n], d, b, n, cfg.window, cfg.samples, cfg.edge_threshold,
                                 cfg.mb_floor, self.maps)
-        wsum = assoc.per_node(assoc.weight)                                        # (K,)
-        c = wsum.clamp(max=1.0)
-        coeff = (c / wsum.clamp_min(1e-12))[assoc.owner] * assoc.weight              # c_i π_ia, (C,)
         e = assoc.offset
         r = self.rho(e * e, cfg.sigma_edge, cfg.nu).rho
-        p = 0.5 * (assoc.per_node(coeff * r) + (1 - c) * self.rho_out)              # (K,)
+        weak = cfg.weak_edge_cost * (1 - assoc.weight) * self.rho_out                # (C,) constant per candidate
+        q = r + weak
+        T = cfg.assign_temperature * cfg.nu
+        # soft assignment over the node's candidates and the outlier option (cost ρ_out)
+        qmin = x.new_full((b.numel(),), self.rho_out)
+        qmin = qmin.scatter_reduce(0, assoc.owner, q, "amin")
+        ea = torch.exp(-(q - qmin[assoc.owner]) / T)
+        e0 = torch.exp(-(self.rho_out - qmin) / T)
+        Z = assoc.per_node(ea) + e0
+        pi = ea / Z[assoc.owner]                                                      # (C,)
+        pi0 = e0 / Z
+        coeff = pi
+        const = assoc.per_node(pi * weak) + pi0 * self.rho_out                       # (K,)
+        p = 0.5 * (assoc.per_node(pi * r) + const)                                  # (K,)
         edge = x.new_zeros(B).index_add_(0, b, p)
         edge_blk = EdgeBlock(assoc, e, coeff, None)
         if J is not None:
@@ -226,8 +245,9 @@ class Objective:
         n_bf = vis.back.sum(-1).to(x.dtype)
         n_occ = vis.occluded.sum(-1).to(x.dtype)
         n_out = vis.outside.sum(-1).to(x.dtype)
-        terms = {"edge": edge / N, "back": n_bf * cfg.nu_bf * cfg.nu / N,
-                 "occluded": n_occ * cfg.k_occ * cfg.nu / N, "outside": n_out * 0.5 * self.rho_out / N}
+        nu_node = 0.5 * self.rho_out                                                  # an unmatched node's cost
+        terms = {"edge": edge / N, "back": n_bf * cfg.nu_bf * nu_node / N,
+                 "occluded": n_occ * cfg.k_occ * nu_node / N, "outside": n_out * nu_node / N}
 
         # ---- flow term
         flow_blk = None

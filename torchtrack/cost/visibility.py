@@ -3,7 +3,9 @@
 * **back-facing**: the outward normal points away from the camera, ``n · (p − c) ≥ 0``;
 * **occluding contour**: a front-facing node with a back-facing neighbour on its part's grid
   over Ω (the rim where the surface turns away from the viewing ray);
-* **occluded**: a front-facing node hidden by *another* part: a z-buffer of the whole pool's
+* **occluded**: a front-facing node hidden by *another* part: inside the volume of a
+  kinematically adjacent part (an end cap buried in the next limb), or behind another part in a
+  z-buffer of the whole pool's
   front-facing triangles (``torchtrack.raster.zbuffer``, at ``scale`` of the image resolution)
   holds a different part nearer than the node by more than ``tol`` at the node's pixel. The
   occluders are drawn from ``BodyModel.occluder_faces``, a surface over every other ring and
@@ -75,12 +77,19 @@ def occlusion(uv: torch.Tensor, depth: torch.Tensor, front: torch.Tensor, node_p
     z_at, l_at = decode_keys(key.view(-1)[((b * h + py) * w + px).long()], depth.dtype)
     return front & (l_at >= 0) & (l_at != node_part.unsqueeze(0)) & (z_at < depth - tol)
 
-def visibility(nodes, normals, uv, depth, model, camera, scale: float = 0.25, tol: float = 0.02) -> Visibility:
-    """All masks of eq. 5 for a pool: nodes, normals (B, N, 3); uv (B, N, 2); depth (B, N)."""
+def visibility(nodes, normals, uv, depth, model, camera, scale: float = 0.25, tol: float = 0.02,
+               buried: torch.Tensor | None = None) -> Visibility:
+    """All masks of eq. 5 for a pool: nodes, normals (B, N, 3); uv (B, N, 2); depth (B, N).
+
+    ``buried`` (B, N): nodes inside an adjacent part's volume (``BodyModel.inside_neighbours``),
+    hidden like occluded ones.
+    """
     back = back_facing(nodes, normals, camera.center)
     front = ~back
     inside = camera.in_image(uv) & (depth > 1e-3)
     occ = occlusion(uv, depth, front, model.node_part, model.occluder_faces, camera.width, camera.height, scale, tol)
+    if buried is not None:
+        occ = occ | (front & buried)
     visible = front & inside & ~occ
     rim = occluding_contour(front, model.node_neighbours)
     return Visibility(back, rim & visible, visible & ~rim, occ & inside, front & ~inside)

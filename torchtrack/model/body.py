@@ -149,6 +149,15 @@ class BodyModel:
         self.node_neighbours = torch.cat(nbrs).to(self.device)  # (N, 4): ω−1, ω+1, η−1, η+1 on the part grid
         # a quarter-resolution surface over a subset of the nodes, for occlusion z-buffers
         self.occluder_faces = torch.cat(coarse).to(self.device)
+        # kinematic neighbours: each part and its nearest ancestor part (where volumes interpenetrate)
+        pf = self._part_frame.tolist()
+        adj = []
+        for i, fi in enumerate(pf):
+            anc = [int(a) for a in self.chain.parents_indices[fi].tolist()[:-1]][::-1]
+            parent = next((pf.index(a) for a in anc if a in pf), None)
+            if parent is not None:
+                adj += [(i, parent), (parent, i)]
+        self.part_adjacency = torch.tensor(adj, dtype=torch.long, device=self.device).reshape(-1, 2)
         jspec = self.spec["joints"]
         self.joint_names = list(jspec)
         self._joint_frame = torch.tensor([f2i[jspec[j]] for j in self.joint_names], **kw)
@@ -263,6 +272,36 @@ class BodyModel:
         v = (R * local.unsqueeze(-2)).sum(-1) + t
         n = (R * nloc.unsqueeze(-2)).sum(-1)
         return v, n, self.faces, self._vert_part, local
+
+    def inside_neighbours(self, x: torch.Tensor, state: BodyState, margin: float = 0.0) -> torch.Tensor:
+        """(B, N) bool: nodes lying inside the volume of a kinematically adjacent part (the rims
+        of end caps buried in the next limb at a joint), by the superquadric inside-outside
+        function with tapering undone (bending ignored), F < (1 − margin)."""
+        sp = self._shape_params(x)                                        # (B, P, 9)
+        pairs = self.part_adjacency                                       # (Q, 2): (part, other)
+        B = x.shape[0]
+        out = torch.zeros(B, self.n_nodes, dtype=torch.bool, device=self.device)
+        bone_len = torch.where(self._bone_col >= 0, x[:, self._bone_col.clamp_min(0)], torch.zeros_like(x[:, :1]))
+        centre = self._center0 + (self._bone_frac * bone_len).unsqueeze(-1) * self._bone_dir   # (B, P, 3)
+        T = state.part_poses
+        for p in range(self.n_parts):
+            others = pairs[pairs[:, 0] == p, 1].tolist()
+            if not others:
+                continue
+            s, e = self.part_slices[p]
+            pts = state.nodes[:, s:e]                                     # (B, n, 3)
+            for q in others:
+                R, t = T[:, q, :3, :3], T[:, q, :3, 3]
+                loc = (pts - t.unsqueeze(1)) @ R - centre[:, q].unsqueeze(1)          # part-q frame
+                c = loc @ self._align[q]                                   # canonical frame of q
+                a1, a2, a3, e1, e2, tx, ty = (sp[:, q, i, None] for i in range(7))
+                z = c[..., 2]
+                fx = (1 + tx * z / a3).clamp_min(1e-3)
+                fy = (1 + ty * z / a3).clamp_min(1e-3)
+                X, Y, Z = (c[..., 0] / (fx * a1)).abs(), (c[..., 1] / (fy * a2)).abs(), (z / a3).abs()
+                F = (X.pow(2 / e2) + Y.pow(2 / e2)).pow(e2 / e1) + Z.pow(2 / e1)
+                out[:, s:e] |= F < (1 - margin)
+        return out
 
     # ------------------------------------------------------------ derivatives
     def part_jacobian(self, x: torch.Tensor, frames: torch.Tensor | None = None,

@@ -1,0 +1,295 @@
+"""The robust cost (§3): ρ functions, visibility on known scenes, motion boundaries, association,
+and the objective's minimum at the true pose of rendered frames."""
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from torchtrack import BodyModel, Camera
+from torchtrack.cost import CostConfig, Objective, back_facing, gaussian, leclerc, lorentzian, occluding_contour
+from torchtrack.cost.visibility import occlusion
+from torchtrack.data.synth import Renderer, load_background, procedural_background
+from torchtrack.image import compute_features
+from torchtrack.model.superquadric import grid_faces, omega_grid, surface
+
+D = math.pi / 180
+
+
+# ----------------------------------------------------------------------------- robust ρ
+@pytest.mark.parametrize("fn", [lorentzian, leclerc, gaussian])
+def test_rho_derivatives_and_limits(fn):
+    sigma, nu = 1.7, 2.5
+    s = torch.linspace(0, 30, 61, dtype=torch.float64)
+    r = fn(s, sigma, nu)
+    assert float(r.rho[0]) == 0.0
+    assert abs(float(r.d1[0]) - nu / sigma**2) < 1e-12            # ρ'(0) = ν/σ²
+    h = 1e-6
+    sp = s[1:]
+    fd1 = (fn(sp + h, sigma, nu).rho - fn(sp - h, sigma, nu).rho) / (2 * h)
+    fd2 = (fn(sp + h, sigma, nu).d1 - fn(sp - h, sigma, nu).d1) / (2 * h)
+    assert torch.allclose(r.d1[1:], fd1, atol=1e-7) and torch.allclose(r.d2[1:], fd2, atol=1e-7)
+    assert (r.d1 > 0).all()                                      # increasing
+
+
+def test_robust_shapes():
+    s = torch.tensor([0.0, 1.0, 100.0, 1e6], dtype=torch.float64)
+    le = leclerc(s, 1.0, 1.0).rho
+    assert le[-1] <= 1.0 and abs(float(le[-1]) - 1.0) < 1e-9     # Leclerc saturates at ν
+    lo = lorentzian(s, 1.0, 1.0).rho
+    assert torch.allclose(lo, torch.log1p(s))                    # eq. 2
+    assert (lorentzian(s, 1.0).d2 < 0).all() and (leclerc(s, 1.0).d2 <= 0).all()
+
+
+# ---------------------------------------------------------------------------- visibility
+def _part(params, centre, ne=24, no=32):
+    eo = omega_grid(ne, no, dtype=torch.float64)
+    p, n = surface(torch.tensor(params, dtype=torch.float64), eo)
+    faces = grid_faces(ne, no)
+    return p + torch.tensor(centre, dtype=torch.float64), n, faces[(faces < ne * no).all(1)]
+
+
+def test_sphere_in_front_of_a_box():
+    r, d_s, d_b = 0.6, 3.0, 5.0
+    ps, ns, fs = _part([r, r, r, 1, 1, 0, 0, 0, 0], [0, 0, d_s])
+    pb, nb, fb = _part([1.2, 0.9, 0.3, 0.5, 0.5, 0, 0, 0, 0], [0, 0, d_b])
+    nodes = torch.cat([ps, pb])[None]
+    normals = torch.cat([ns, nb])[None]
+    part = torch.cat([torch.zeros(len(ps), dtype=torch.long), torch.ones(len(pb), dtype=torch.long)])
+    faces = torch.cat([fs, fb + len(ps)])
+    cam = Camera.default(320, 240, fov_deg=60, dtype=torch.float64)
+    uv, depth = cam.project(nodes)
+    back = back_facing(nodes, normals, cam.center)
+    front = ~back
+    occ = occlusion(uv, depth, front, part, faces, 320, 240, scale=0.5, tol=0.02)[0]
+    f = float(cam.K[0, 0])
+    R = f * r / math.sqrt(d_s**2 - r**2)                        # silhouette radius of the sphere
+    rad = (uv[0] - cam.K[:2, 2]).norm(dim=-1)
+    box_front = (part == 1) & front[0]
+    assert not occ[part == 0].any()                               # nothing hides the sphere
+    inside, outside = box_front & (rad < 0.85 * R), box_front & (rad > 1.15 * R)
+    assert inside.sum() > 5 and outside.sum() > 20
+    assert occ[inside].all() and not occ[outside].any()
+    # the box's back face is back-facing, its front face is not
+    assert back[0][(part == 1) & (normals[0, :, 2] > 0.9)].all() and not back[0][(part == 1) & (normals[0, :, 2] < -0.9)].any()
+    # contour nodes of the sphere: normals perpendicular to the ray, on the silhouette circle
+    idx = torch.arange(24 * 32).reshape(24, 32)
+    nb_ = torch.stack([torch.roll(idx, 1, 1), torch.roll(idx, -1, 1), torch.cat([idx[:1], idx[:-1]]),
+                       torch.cat([idx[1:], idx[-1:]])], -1).reshape(-1, 4)
+    rim = occluding_contour(front[:, :len(ps)], nb_)[0]
+    ray = ps[rim] - cam.center
+    cosang = (ns[rim] * ray).sum(-1) / ray.norm(dim=-1)
+    assert rim.sum() >= 24 and cosang.abs().max() < math.sin(2 * math.pi / 32) + 0.02
+    assert ((rad[:len(ps)][rim] - R).abs() < 0.05 * R).all()
+
+
+def test_arm_across_the_torso_occludes_torso_nodes():
+    cam = Camera.default(320, 240)
+    m = BodyModel("human")
+    r = Renderer("human", cam, noise=0, blur=0, resolution_scale=1.5)
+    L = m.layout
+    x = L.vector({"r_shoulder_flex": 60 * D, "r_shoulder_abd": -40 * D, "r_elbow_flex": 30 * D, "root_tz": 3.5})
+    names = m.part_names
+    arm = [names.index(p) for p in ("r_upper_arm", "r_forearm", "r_hand")]
+    torso = names.index("torso")
+    for pose, expect_some in ((x, True), (L.vector({"root_tz": 3.5}), False)):
+        st = m(pose[None])
+        uv, depth = cam.project(st.nodes)
+        front = ~back_facing(st.nodes, st.normals, cam.center)
+        occ = occlusion(uv, depth, front, m.node_part, m.occluder_faces, 320, 240)[0]
+        rend = r.render(pose)
+        pu = uv[0].round().long()
+        ok = (pu[:, 0] > 1) & (pu[:, 0] < 318) & (pu[:, 1] > 1) & (pu[:, 1] < 238)
+        win = np.stack([rend.part[np.clip(pu[:, 1] + dy, 0, 239), np.clip(pu[:, 0] + dx, 0, 319)]
+                        for dy in (-2, 0, 2) for dx in (-2, 0, 2)], 1)
+        is_torso_node = (m.node_part == torso) & front[0] & ok
+        under_arm = torch.from_numpy(np.isin(win, arm).all(1)) & is_torso_node
+        clear = torch.from_numpy((win == torso).all(1)) & is_torso_node
+        assert clear.sum() > 10 and not occ[clear].any()
+        if expect_some:
+            assert under_arm.sum() >= 5 and occ[under_arm].float().mean() > 0.9
+        else:
+            assert under_arm.sum() == 0
+
+
+# ------------------------------------------------------------------------ motion boundary
+def test_motion_boundary_of_a_moving_textured_square():
+    rng = np.random.default_rng(0)
+    import cv2
+    bg = cv2.GaussianBlur(rng.integers(0, 255, (240, 320)).astype(np.uint8), (0, 0), 1.5)
+    tex = cv2.GaussianBlur(rng.integers(0, 255, (80, 80)).astype(np.uint8), (0, 0), 1.0)
+    frames = []
+    for dx, dy in ((0, 0), (5, 3)):
+        f = bg.copy()
+        f[80 + dy:160 + dy, 100 + dx:180 + dx] = tex
+        frames.append(f)
+    feat = compute_features(frames[1], frames[0])
+    mb = feat.motion_boundary.numpy()
+    ring = np.zeros_like(mb, bool)
+    ring[83 - 3:163 + 3, 105 - 3:185 + 3] = True
+    ring[83 + 4:163 - 4, 105 + 4:185 - 4] = False
+    interior = np.zeros_like(mb, bool)
+    interior[83 + 18:163 - 18, 105 + 18:185 - 18] = True
+    far = np.ones_like(mb, bool)
+    far[40:200, 60:230] = False
+    assert mb[ring].mean() > 0.5
+    assert mb[interior].mean() < 0.25 and mb[far].mean() < 0.1
+    fl = feat.flow_bw.numpy()                                    # this frame → previous: (−5, −3) on the square
+    assert np.allclose(np.median(fl[interior], 0), [-5, -3], atol=0.5)
+    assert np.abs(np.median(fl[far], 0)).max() < 0.3
+
+
+def test_features_without_flow():
+    img = procedural_background(160, 120, 2)
+    f = compute_features(img)
+    assert not f.has_flow and bool((f.motion_boundary == 1).all()) and float(f.outlier.sum()) == 0
+    assert f.magnitude.shape == (120, 160) and float(f.edge_scale) > 0
+
+
+# ------------------------------------------------------------------------------ the cost
+POSE = {"root_tz": 4.0, "root_yaw": 20 * D, "l_elbow_flex": 45 * D, "r_elbow_flex": 30 * D, "r_shoulder_abd": 30 * D,
+        "l_shoulder_flex": 20 * D, "l_hip_flex": 20 * D, "r_knee_flex": 25 * D, "spine_rot": 5 * D}
+PREV = {**POSE, "l_elbow_flex": 40 * D, "r_shoulder_abd": 27 * D, "root_tx": -0.02, "l_hip_flex": 17 * D}
+
+
+def _scene(background):
+    cam = Camera.default(640, 480)
+    r = Renderer("human", cam, background=background, noise=2.0, seed=3)
+    L = r.model.layout
+    xp, x = L.vector(PREV), L.vector(POSE)
+    f = compute_features(r.render(x).image, r.render(xp).image)
+    m = BodyModel("human")
+    return m, cam, f, xp, x
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return _scene(procedural_background(640, 480, seed=5))
+
+
+@pytest.fixture(scope="module")
+def real_scene(shared_data):
+    return _scene(load_background(shared_data / "backgrounds" / "skimage_coffee.png", 640, 480))
+
+
+def _joint_names(m):
+    return [n for n, k in zip(m.layout.names, m.layout.kinds) if k == "joint"]
+
+
+MAJOR = ["spine_flex", "spine_lat", "spine_rot", "l_shoulder_flex", "l_shoulder_abd", "l_elbow_flex",
+         "r_shoulder_flex", "r_shoulder_abd", "r_elbow_flex", "l_hip_flex", "l_hip_abd", "r_hip_flex", "r_hip_abd"]
+
+
+@pytest.mark.parametrize("robust", ["lorentzian", "leclerc"])
+@pytest.mark.parametrize("which", ["procedural", "real"])
+def test_true_pose_beats_single_joint_perturbations(request, robust, which):
+    """The true pose costs less than ±4° in each of the major joints and the root angles, and than
+    at least 85 % of ±4° perturbations of all 26 joints (small joints — wrists, ankles, knee near
+    full extension, hip rotation — are the exceptions; see the README)."""
+    m, cam, f, xp, x = request.getfixturevalue("scene" if which == "procedural" else "real_scene")
+    obj = Objective(m, cam, f, CostConfig(robust=robust), x_prev=xp[None])
+    L = m.layout
+    names = _joint_names(m) + ["root_yaw", "root_pitch", "root_roll"]
+    pert = []
+    for n in names:
+        for dd in (-4, 4):
+            y = x.clone()
+            y[L.index(n)] += dd * D
+            pert.append(y)
+    P = L.clamp(torch.stack(pert))
+    moved = (P - x).abs().amax(1) > 1e-6                      # a perturbation clipped away at a limit is no test
+    c0 = obj(x[None])[0]
+    c = obj(P)
+    beats = (c > c0) | ~moved
+    for i, n in enumerate(names):
+        if n in MAJOR or n.startswith("root_"):
+            assert bool(beats[2 * i]) and bool(beats[2 * i + 1]), f"{n}: {c[2 * i:2 * i + 2].tolist()} vs {float(c0)}"
+    assert float(beats[moved].float().mean()) >= 0.85
+
+
+@pytest.mark.parametrize("joint", ["l_elbow_flex", "r_shoulder_abd", "l_hip_flex", "r_knee_flex", "spine_rot",
+                                   "root_yaw", "l_shoulder_flex"])
+def test_cost_along_a_joint_is_smooth_with_minimum_at_truth(scene, joint):
+    m, cam, f, xp, x = scene
+    obj = Objective(m, cam, f, x_prev=xp[None])
+    L = m.layout
+    deg = torch.arange(-12, 12.5, 1.0)
+    X = x.expand(len(deg), -1).clone()
+    X[:, L.index(joint)] += deg * D
+    c = obj(X).double()
+    i0 = int(torch.argmin(c))
+    assert abs(float(deg[i0])) <= 3.0
+    span = float(c.max() - c.min())
+    assert span > 0
+    assert float((c[1:] - c[:-1]).abs().max()) < 0.35 * span           # no jumps
+    left, right = c[:i0 + 1].flip(0), c[i0:]                            # rising away from the minimum
+    assert float((left[:-1] - left[1:]).clamp_min(0).max()) < 0.1 * span
+    assert float((right[:-1] - right[1:]).clamp_min(0).max()) < 0.1 * span
+
+
+def test_batch_edge_only_and_terms(scene):
+    m, cam, f, xp, x = scene
+    obj = Objective(m, cam, f, x_prev=xp[None])
+    L = m.layout
+    X = x.expand(3, -1).clone()
+    X[1, L.index("l_elbow_flex")] += 5 * D
+    X[2, L.index("root_tx")] += 0.03
+    res = obj.evaluate(X)
+    for b in range(3):
+        assert abs(float(obj(X[b:b + 1])[0]) - float(res.cost[b])) < 1e-5
+    e = obj.edge_cost(X)
+    assert torch.allclose(e, res.cost - res.terms["flow"], atol=1e-6)
+    assert set(res.terms) == {"edge", "back", "occluded", "outside", "flow", "prior"}
+    assert float(res.terms["prior"].abs().max()) == 0.0                  # defaults lie inside the priors
+    v = res.visibility
+    assert v.contour[0].sum() > 100 and v.interior[0].sum() > 300 and v.back[0].sum() > 500
+    assert not (v.contour & v.interior).any() and not (v.back & (v.contour | v.interior)).any()
+
+
+def test_prior_soft_box_and_gaussian(scene):
+    m, cam, f, xp, x = scene
+    L = m.layout
+    mu = x.clone()
+    prec = torch.zeros(L.dim)
+    prec[L.index("l_elbow_flex")] = 100.0
+    obj = Objective(m, cam, f, prior_mean=mu, prior_precision=prec)
+    y = x.clone()
+    j = L.index("l_thigh_length")
+    y[j] = float(L.prior_upper[j]) + 0.02
+    y[L.index("l_elbow_flex")] += 0.1
+    fp = obj.prior(y[None])[0]
+    want = 0.5 * (0.02 / float(L.scale[j])) ** 2 + 0.5 * 100 * 0.01
+    assert abs(float(fp) - want) < 1e-4
+    g, h = obj.prior_gradient_hessian(y[None])
+    yy = y[None].double().requires_grad_(True)
+    obj64 = Objective(BodyModel("human", dtype=torch.float64), cam, f, prior_mean=mu.double(), prior_precision=prec.double())
+    ga, = torch.autograd.grad(obj64.prior(yy).sum(), yy)
+    assert torch.allclose(g.double(), ga, atol=1e-4)
+
+
+def test_linearised_residual_jacobians_match_finite_differences(scene):
+    m64 = BodyModel("human", dtype=torch.float64)
+    _, cam, f, xp, x = scene
+    cam = cam.to(dtype=torch.float64)
+    obj = Objective(m64, cam, f, x_prev=xp[None].double())
+    x = x.double()
+    cols = m64.layout.mask("x_a")
+    res = obj.evaluate(x[None], linearize=True, cols=cols)
+    E, Fl = res.edge, res.flow
+    a = E.assoc
+    assert E.jacobian.shape == (a.batch.numel(), int(cols.sum())) and Fl.jacobian.shape[1:] == (2, int(cols.sum()))
+    tgt = a.targets                                                     # fixed during an iteration
+    h = 1e-6
+    for c in torch.nonzero(cols).squeeze(1)[::4].tolist():
+        k = int(cols[:c].sum())
+        xp_, xm_ = x.clone(), x.clone()
+        xp_[c] += h
+        xm_[c] -= h
+        up = cam.project(m64(xp_[None]).nodes)[0][0]
+        um = cam.project(m64(xm_[None]).nodes)[0][0]
+        de = ((a.direction * (up[a.node] - um[a.node])).sum(-1) / (2 * h)) * -1   # e = d·(target − uv)
+        assert torch.allclose(E.jacobian[:, k], de, atol=1e-6)
+        df = -(up[Fl.node] - um[Fl.node]) / (2 * h)
+        assert torch.allclose(Fl.jacobian[:, :, k], df, atol=1e-6)
+    # residuals at the linearisation point are the candidate offsets
+    assert torch.allclose(E.residual, (a.direction[a.owner] * (tgt - a.uv[a.owner])).sum(-1), atol=1e-9)
