@@ -3,9 +3,9 @@
 * **back-facing**: the outward normal points away from the camera, ``n · (p − c) ≥ 0``;
 * **occluding contour**: a front-facing node with a back-facing neighbour on its part's grid
   over Ω (the rim where the surface turns away from the viewing ray);
-* **occluded**: a front-facing node hidden by *another* part: inside the volume of a
-  kinematically adjacent part (an end cap buried in the next limb), or behind another part in a
-  z-buffer of the whole pool's
+* **buried**: a node inside the volume of a kinematically adjacent part (an end cap sunk in the
+  next limb at a joint) is not on the body's outer surface and costs nothing;
+* **occluded**: a front-facing node hidden by *another* part: a z-buffer of the whole pool's
   front-facing triangles (``torchtrack.raster.zbuffer``, at ``scale`` of the image resolution)
   holds a different part nearer than the node by more than ``tol`` at the node's pixel. The
   occluders are drawn from ``BodyModel.occluder_faces``, a surface over every other ring and
@@ -28,6 +28,8 @@ class Visibility:
     """Node masks, each (B, N) bool.
 
     Attributes:
+        buried: nodes inside a kinematically adjacent part (not on the body's outer surface);
+            they belong to no other mask.
         back: back-facing nodes.
         contour: occluding-contour nodes that are neither occluded nor outside the image.
         interior: visible front-facing nodes that are not on the contour.
@@ -35,6 +37,7 @@ class Visibility:
         outside: front-facing nodes that project outside the image (or behind the camera).
     """
 
+    buried: torch.Tensor
     back: torch.Tensor
     contour: torch.Tensor
     interior: torch.Tensor
@@ -81,15 +84,15 @@ def visibility(nodes, normals, uv, depth, model, camera, scale: float = 0.25, to
                buried: torch.Tensor | None = None) -> Visibility:
     """All masks of eq. 5 for a pool: nodes, normals (B, N, 3); uv (B, N, 2); depth (B, N).
 
-    ``buried`` (B, N): nodes inside an adjacent part's volume (``BodyModel.inside_neighbours``),
-    hidden like occluded ones.
+    ``buried`` (B, N): nodes inside an adjacent part's volume (``BodyModel.inside_neighbours``);
+    they are not on the outer surface and join no other mask.
     """
+    buried = torch.zeros_like(depth, dtype=torch.bool) if buried is None else buried
     back = back_facing(nodes, normals, camera.center)
     front = ~back
     inside = camera.in_image(uv) & (depth > 1e-3)
     occ = occlusion(uv, depth, front, model.node_part, model.occluder_faces, camera.width, camera.height, scale, tol)
-    if buried is not None:
-        occ = occ | (front & buried)
-    visible = front & inside & ~occ
+    surf = ~buried
+    visible = front & inside & ~occ & surf
     rim = occluding_contour(front, model.node_neighbours)
-    return Visibility(back, rim & visible, visible & ~rim, occ & inside, front & ~inside)
+    return Visibility(buried, back & surf, rim & visible, visible & ~rim, occ & inside & surf, front & ~inside & surf)
