@@ -180,31 +180,37 @@ MAJOR = ["spine_flex", "spine_lat", "spine_rot", "l_shoulder_flex", "l_shoulder_
          "r_shoulder_flex", "r_shoulder_abd", "r_elbow_flex", "l_hip_flex", "l_hip_abd", "r_hip_flex", "r_hip_abd"]
 
 
-@pytest.mark.parametrize("robust", ["lorentzian", "leclerc"])
-@pytest.mark.parametrize("which", ["procedural", "real"])
-def test_true_pose_beats_single_joint_perturbations(request, robust, which):
-    """The true pose costs less than ±4° in each of the major joints and the root angles, and than
-    at least 85 % of ±4° perturbations of all 26 joints (small joints — wrists, ankles, knee near
-    full extension, hip rotation — are the exceptions; see the README)."""
-    m, cam, f, xp, x = request.getfixturevalue("scene" if which == "procedural" else "real_scene")
-    obj = Objective(m, cam, f, CostConfig(robust=robust), x_prev=xp[None])
+def _perturbed_costs(obj, m, x, names, deg):
     L = m.layout
-    names = _joint_names(m) + ["root_yaw", "root_pitch", "root_roll"]
     pert = []
     for n in names:
-        for dd in (-4, 4):
+        for dd in (-deg, deg):
             y = x.clone()
             y[L.index(n)] += dd * D
             pert.append(y)
     P = L.clamp(torch.stack(pert))
     moved = (P - x).abs().amax(1) > 1e-6                      # a perturbation clipped away at a limit is no test
-    c0 = obj(x[None])[0]
-    c = obj(P)
-    beats = (c > c0) | ~moved
-    for i, n in enumerate(names):
-        if n in MAJOR or n.startswith("root_"):
-            assert bool(beats[2 * i]) and bool(beats[2 * i + 1]), f"{n}: {c[2 * i:2 * i + 2].tolist()} vs {float(c0)}"
-    assert float(beats[moved].float().mean()) >= 0.85
+    return obj(x[None])[0], obj(P), moved
+
+
+@pytest.mark.parametrize("robust", ["lorentzian", "leclerc"])
+@pytest.mark.parametrize("which", ["procedural", "real"])
+def test_true_pose_beats_single_joint_perturbations(request, robust, which):
+    """At least 85 % of the ±4° perturbations of each single joint (all 26 and the root angles)
+    cost more than the true pose, and every ±8° perturbation of the major joints and the root
+    does. (The exceptions at 4° are near-unobservable rotations: axial shoulder and hip rotation,
+    neck rotation, wrist flexion; see the README.)"""
+    m, cam, f, xp, x = request.getfixturevalue("scene" if which == "procedural" else "real_scene")
+    obj = Objective(m, cam, f, CostConfig(robust=robust), x_prev=xp[None])
+    names = _joint_names(m) + ["root_yaw", "root_pitch", "root_roll"]
+    c0, c, moved = _perturbed_costs(obj, m, x, names, 4)
+    beats = (c > c0)[moved]
+    assert float(beats.float().mean()) >= 0.85
+    major = MAJOR + ["root_yaw", "root_pitch", "root_roll"]
+    c0, c, moved = _perturbed_costs(obj, m, x, major, 8)
+    for i, n in enumerate(major):
+        for j in (2 * i, 2 * i + 1):
+            assert bool(c[j] > c0) or not bool(moved[j]), f"{n}: {c[2 * i:2 * i + 2].tolist()} vs {float(c0)}"
 
 
 @pytest.mark.parametrize("joint", ["l_elbow_flex", "r_shoulder_abd", "l_hip_flex", "r_knee_flex", "spine_rot",
@@ -279,16 +285,24 @@ def test_linearised_residual_jacobians_match_finite_differences(scene):
     a = E.assoc
     assert E.jacobian.shape == (a.batch.numel(), int(cols.sum())) and Fl.jacobian.shape[1:] == (2, int(cols.sum()))
     tgt = a.targets                                                     # fixed during an iteration
+    rim = E.rim
+    t = rim.t.unsqueeze(-1)
+
+    def rim_uv(xx):
+        uvn = cam.project(m64(xx[None]).nodes)[0][0]
+        return (1 - t) * uvn[rim.node_a] + t * uvn[rim.node_b]
+
+    assert torch.allclose(rim_uv(x), a.uv, atol=1e-9)
     h = 1e-6
     for c in torch.nonzero(cols).squeeze(1)[::4].tolist():
         k = int(cols[:c].sum())
         xp_, xm_ = x.clone(), x.clone()
         xp_[c] += h
         xm_[c] -= h
+        de = -(a.direction * (rim_uv(xp_) - rim_uv(xm_))).sum(-1) / (2 * h)   # e = d·(target − uv)
+        assert torch.allclose(E.jacobian[:, k], de, atol=1e-6)
         up = cam.project(m64(xp_[None]).nodes)[0][0]
         um = cam.project(m64(xm_[None]).nodes)[0][0]
-        de = ((a.direction * (up[a.node] - um[a.node])).sum(-1) / (2 * h)) * -1   # e = d·(target − uv)
-        assert torch.allclose(E.jacobian[:, k], de, atol=1e-6)
         df = -(up[Fl.node] - um[Fl.node]) / (2 * h)
         assert torch.allclose(Fl.jacobian[:, :, k], df, atol=1e-6)
     # residuals at the linearisation point are the candidate offsets

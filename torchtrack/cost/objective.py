@@ -4,7 +4,8 @@ For a pool x: (B, D), with N model nodes per hypothesis:
 
     f(x) = (1/N) [ Σ_contour p_i + λ_f Σ_interior q_j + N_bf ν_bf + N_occ k ν + N_out ρ_out/2 ] + f_p(x)
 
-* **edge term** (eq. 7, first sum): every visible occluding-contour node i keeps all its edge
+* **edge term** (eq. 7, first sum): every visible occluding-contour point i (``rim_points``: the
+  rim where it crosses the node grid between a front- and a back-facing node) keeps all its edge
   candidates a (``associate_edges``), each at signed distance e_ia along the contour normal from
   the node's prediction (W_ia = n nᵀ: only the normal component is observed) and with weight
   w_ia ∈ [0, 1] (edge strength × motion-boundary map). A candidate costs
@@ -14,14 +15,16 @@ For a pool x: (B, D), with N model nodes per hypothesis:
   This is eq. 5's ½ρ(Δr W Δrᵀ) over all the node's assignments, with the assignments' weights
   made responsibilities (as in EM or PDA): two edges a few pixels apart make two minima, not one
   between them, clutter neither adds nor removes cost by its count, a weak edge costs more than
-  a strong one at the same distance, and a node without candidates costs ρ_out / 2. The
-  optimiser holds the π fixed within an iteration, like the association.
+  a strong one at the same distance, and a node without candidates costs ρ_out / 2. Where the
+  hypothesis's own body lies just outside the contour (one leg in front of the other, an arm
+  against the torso: often the same clothing, so no edge), the outlier option costs k ρ_out, like
+  an occluded node. The optimiser holds the π fixed within an iteration, like the association.
 * **flow term** (eq. 7, second sum): every visible interior node j, at its image point r_j(x_prev)
   in the previous frame, moved along the observed flow: r̄_j = r_j(x_prev) + flow(r_j(x_prev)),
   ``q_j = ½ λ_f κ_j ρ_f(|r̄_j − r_j(x)|²)`` with κ_j the flow's forward-backward consistency there.
 * **back-facing** nodes cost ν_bf, **occluded** ones k·ν_node (k < 1), and front-facing nodes
   outside the image ν_node, where ν_node = ρ_out / 2 is the cost of an unmatched node (eq. 5's
-  outlier level ν); ν_bf = 0.5 ν_node by default (a back-facing node is self-occluded).
+  outlier level ν); ν_bf = 0.05 ν_node by default (see ``CostConfig.nu_bf``).
 * **prior** f_p: a soft box keeping x_i and x_d inside their prior intervals,
   ``½ w_p Σ ((x − hi)₊² + (lo − x)₊²) / scale²``, plus an optional Gaussian ``½ (x − μ)ᵀ P (x − μ)``.
 
@@ -40,7 +43,7 @@ from ..image import FrameFeatures
 from ..model import BodyModel
 from .association import EdgeAssociation, associate_edges
 from .robust import robust
-from .visibility import Visibility, visibility
+from .visibility import RimPoints, Visibility, rim_points, visibility
 
 
 @dataclass
@@ -55,13 +58,18 @@ class CostConfig:
         mb_floor: β, weight of an edge off any motion boundary (1: ignore the map).
         robust_flow, sigma_flow: ρ and σ (pixels) of the flow term; flow_weight: λ_f.
         nu_bf: a back-facing node costs nu_bf · ν_node, where ν_node = ρ_out / 2 is the cost of an
-            unmatched node (the outlier level of eq. 5; for Leclerc ν_node ≈ ν/2).
+            unmatched node (the outlier level of eq. 5; for Leclerc ν_node ≈ ν/2). Eq. 5 has
+            ν_bf = ν; the default 0.05 is about the cost of a well-matched visible node, so that the
+            count of back-facing nodes, which changes with the node grid as parts turn and carries
+            no image information, does not make the cost noisy.
         k_occ: k < 1, an occluded node costs k · ν_node.
         occlusion_scale, occlusion_tol: z-buffer resolution (fraction of the image) and depth
             margin (m) of the occlusion test.
         prior_weight: w_p of the soft prior box on x_i and x_d.
         weak_edge_cost: β, a candidate of weight w costs ρ(e²) + β (1 − w) ρ_out.
         assign_temperature: T (units of ν) of the soft assignment over a node's candidates.
+        backing_offset: pixels outside a contour node where the pool's z-buffer is read: if
+            another body part lies there, the node's outlier option costs k ρ_out, not ρ_out.
     """
 
     robust: str = "lorentzian"
@@ -74,13 +82,14 @@ class CostConfig:
     robust_flow: str = "lorentzian"
     sigma_flow: float = 3.0
     flow_weight: float = 0.5
-    nu_bf: float = 0.5
-    k_occ: float = 0.5
+    nu_bf: float = 0.05
+    k_occ: float = 0.1
     occlusion_scale: float = 0.25
     occlusion_tol: float = 0.02
     prior_weight: float = 1.0
     weak_edge_cost: float = 1.0
     assign_temperature: float = 0.5
+    backing_offset: float = 4.0
 
 
 @dataclass
@@ -92,13 +101,15 @@ class EdgeBlock:
         residual: (C,) e_ia at the linearisation point (signed pixels along the normal), one per
             candidate; ``assoc.owner`` maps candidates to their contour node.
         coeff: (C,) c_i π_ia; the term is ½ Σ coeff ρ(e²) plus constants.
-        jacobian: (K, Dc) ∂e/∂x per contour node (the same for all its candidates), or None.
+        jacobian: (K, Dc) ∂e/∂x per rim point (the same for all its candidates), or None.
+        rim: the K rim points (``RimPoints``) the candidates belong to.
     """
 
     assoc: EdgeAssociation
     residual: torch.Tensor
     coeff: torch.Tensor
     jacobian: torch.Tensor | None = None
+    rim: RimPoints | None = None
 
 
 @dataclass
@@ -214,33 +225,40 @@ class Objective:
         buried = m.inside_neighbours(x, st)
         vis = visibility(st.nodes, st.normals, uv, depth, m, cam, cfg.occlusion_scale, cfg.occlusion_tol, buried)
 
-        # ---- edge term
-        b, n = torch.nonzero(vis.contour, as_tuple=True)
-        A = cam.project_jacobian(st.nodes[b, n])                                  # (K, 2, 3)
-        d = (A @ st.normals[b, n].unsqueeze(-1)).squeeze(-1)
+        # ---- edge term, on the rim points between contour nodes
+        rim = rim_points(st.nodes, st.normals, uv, depth, cam, m, vis, cfg.occlusion_tol)
+        b, n = rim.batch, rim.node_a
+        A = cam.project_jacobian(rim.points)                                      # (K, 2, 3)
+        d = (A @ rim.normals.unsqueeze(-1)).squeeze(-1)
         d = d / d.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-        assoc = associate_edges(self.features, uv[b, n], d, b, n, cfg.window, cfg.samples, cfg.edge_threshold,
+        assoc = associate_edges(self.features, rim.uv, d, b, n, cfg.window, cfg.samples, cfg.edge_threshold,
                                 cfg.mb_floor, self.maps)
         e = assoc.offset
         r = self.rho(e * e, cfg.sigma_edge, cfg.nu).rho
         weak = cfg.weak_edge_cost * (1 - assoc.weight) * self.rho_out                # (C,) constant per candidate
         q = r + weak
         T = cfg.assign_temperature * cfg.nu
-        # soft assignment over the node's candidates and the outlier option (cost ρ_out)
-        qmin = x.new_full((b.numel(),), self.rho_out)
-        qmin = qmin.scatter_reduce(0, assoc.owner, q, "amin")
+        # the outlier option: ρ_out, or k ρ_out where the body itself lies just outside the contour
+        # (same clothing on both sides: an edge may well be missing, as for an occluded node)
+        behind = vis.label_at(rim.uv + cfg.backing_offset * d, b)
+        backed = (behind >= 0) & (behind != rim.part)
+        q0 = torch.where(backed, cfg.k_occ * self.rho_out, torch.full_like(e[:1], self.rho_out).expand(b.numel()))
+        # soft assignment over the node's candidates and the outlier option
+        qmin = q0.scatter_reduce(0, assoc.owner, q, "amin")
         ea = torch.exp(-(q - qmin[assoc.owner]) / T)
-        e0 = torch.exp(-(self.rho_out - qmin) / T)
+        e0 = torch.exp(-(q0 - qmin) / T)
         Z = assoc.per_node(ea) + e0
         pi = ea / Z[assoc.owner]                                                      # (C,)
         pi0 = e0 / Z
         coeff = pi
-        const = assoc.per_node(pi * weak) + pi0 * self.rho_out                       # (K,)
+        const = assoc.per_node(pi * weak) + pi0 * q0                                 # (K,)
         p = 0.5 * (assoc.per_node(pi * r) + const)                                  # (K,)
         edge = x.new_zeros(B).index_add_(0, b, p)
-        edge_blk = EdgeBlock(assoc, e, coeff, None)
+        edge_blk = EdgeBlock(assoc, e, coeff, None, rim)
         if J is not None:
-            edge_blk.jacobian = -(d.unsqueeze(1) @ J[b, n]).squeeze(1)               # (K, Dc), per node
+            t = rim.t[:, None, None]
+            Jr = (1 - t) * J[b, rim.node_a] + t * J[b, rim.node_b]                   # (K, 2, Dc), t held fixed
+            edge_blk.jacobian = -(d.unsqueeze(1) @ Jr).squeeze(1)                  # (K, Dc), per rim point
 
         n_bf = vis.back.sum(-1).to(x.dtype)
         n_occ = vis.occluded.sum(-1).to(x.dtype)
