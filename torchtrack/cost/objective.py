@@ -43,7 +43,7 @@ from ..image import FrameFeatures
 from ..model import BodyModel
 from .association import EdgeAssociation, associate_edges
 from .robust import robust
-from .visibility import RimPoints, Visibility, rim_points, visibility
+from .visibility import RimPoints, Visibility, node_visibility, rim_points
 
 
 @dataclass
@@ -223,7 +223,7 @@ class Objective:
             uv, depth = cam.project(st.nodes)
             J = None
         buried = m.inside_neighbours(x, st)
-        vis = visibility(st.nodes, st.normals, uv, depth, m, cam, cfg.occlusion_scale, cfg.occlusion_tol, buried)
+        vis = node_visibility(st.nodes, st.normals, uv, depth, m, cam, cfg.occlusion_scale, cfg.occlusion_tol, buried)
 
         # ---- edge term, on the rim points between contour nodes
         rim = rim_points(st.nodes, st.normals, uv, depth, cam, m, vis, cfg.occlusion_tol)

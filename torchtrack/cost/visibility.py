@@ -158,7 +158,7 @@ def rim_points(nodes: torch.Tensor, normals: torch.Tensor, uv: torch.Tensor, dep
     return RimPoints(bi, ia, ib, t, p, n, uv, depth, part).select(keep)
 
 
-def visibility(nodes, normals, uv, depth, model, camera, scale: float = 0.25, tol: float = 0.02,
+def node_visibility(nodes, normals, uv, depth, model, camera, scale: float = 0.25, tol: float = 0.02,
                buried: torch.Tensor | None = None) -> Visibility:
     """All masks of eq. 5 for a pool: nodes, normals (B, N, 3); uv (B, N, 2); depth (B, N).
 

@@ -158,6 +158,13 @@ class BodyModel:
             if parent is not None:
                 adj += [(i, parent), (parent, i)]
         self.part_adjacency = torch.tensor(adj, dtype=torch.long, device=self.device).reshape(-1, 2)
+        pn, po = [], []                                                       # (node, adjacent part) pairs
+        for p, o in adj:
+            idx = torch.arange(*self.part_slices[p])
+            pn.append(idx)
+            po.append(torch.full_like(idx, o))
+        self._pair_node = torch.cat(pn).to(self.device) if pn else torch.zeros(0, dtype=torch.long, device=self.device)
+        self._pair_other = torch.cat(po).to(self.device) if po else torch.zeros(0, dtype=torch.long, device=self.device)
         jspec = self.spec["joints"]
         self.joint_names = list(jspec)
         self._joint_frame = torch.tensor([f2i[jspec[j]] for j in self.joint_names], **kw)
@@ -273,34 +280,32 @@ class BodyModel:
         n = (R * nloc.unsqueeze(-2)).sum(-1)
         return v, n, self.faces, self._vert_part, local
 
-    def inside_neighbours(self, x: torch.Tensor, state: BodyState, margin: float = 0.0) -> torch.Tensor:
+    def inside_neighbours(self, x: torch.Tensor, state: BodyState, margin: float = 0.0,
+                          chunk: int = 256) -> torch.Tensor:
         """(B, N) bool: nodes lying inside the volume of a kinematically adjacent part (the rims
         of end caps buried in the next limb at a joint), by the superquadric inside-outside
-        function with tapering undone (bending ignored), F < (1 − margin)."""
+        function with tapering undone (bending ignored), F < (1 − margin). All (node, adjacent
+        part) pairs at once, ``chunk`` hypotheses at a time."""
         sp = self._shape_params(x)                                        # (B, P, 9)
-        pairs = self.part_adjacency                                       # (Q, 2): (part, other)
         B = x.shape[0]
-        out = torch.zeros(B, self.n_nodes, dtype=torch.bool, device=self.device)
         bone_len = torch.where(self._bone_col >= 0, x[:, self._bone_col.clamp_min(0)], torch.zeros_like(x[:, :1]))
         centre = self._center0 + (self._bone_frac * bone_len).unsqueeze(-1) * self._bone_dir   # (B, P, 3)
         T = state.part_poses
-        for p in range(self.n_parts):
-            others = pairs[pairs[:, 0] == p, 1].tolist()
-            if not others:
-                continue
-            s, e = self.part_slices[p]
-            pts = state.nodes[:, s:e]                                     # (B, n, 3)
-            for q in others:
-                R, t = T[:, q, :3, :3], T[:, q, :3, 3]
-                loc = (pts - t.unsqueeze(1)) @ R - centre[:, q].unsqueeze(1)          # part-q frame
-                c = loc @ self._align[q]                                   # canonical frame of q
-                a1, a2, a3, e1, e2, tx, ty = (sp[:, q, i, None] for i in range(7))
-                z = c[..., 2]
-                fx = (1 + tx * z / a3).clamp_min(1e-3)
-                fy = (1 + ty * z / a3).clamp_min(1e-3)
-                X, Y, Z = (c[..., 0] / (fx * a1)).abs(), (c[..., 1] / (fy * a2)).abs(), (z / a3).abs()
-                F = (X.pow(2 / e2) + Y.pow(2 / e2)).pow(e2 / e1) + Z.pow(2 / e1)
-                out[:, s:e] |= F < (1 - margin)
+        Rc = T[..., :3, :3] @ self._align                                  # (B, P, 3, 3) canonical → world
+        off = (T[..., None, :3, 3] @ Rc).squeeze(-2) + (centre.unsqueeze(-2) @ self._align).squeeze(-2)  # (B, P, 3)
+        node, other = self._pair_node, self._pair_other
+        out = torch.zeros(B, self.n_nodes, dtype=torch.bool, device=self.device)
+        for s0 in range(0, B, chunk):
+            sl = slice(s0, min(B, s0 + chunk))
+            c = (state.nodes[sl, node].unsqueeze(-2) @ Rc[sl][:, other]).squeeze(-2) - off[sl][:, other]
+            a1, a2, a3, e1, e2, tx, ty = (sp[sl][:, other, i] for i in range(7))
+            z = c[..., 2]
+            fx = (1 + tx * z / a3).clamp_min(1e-3)
+            fy = (1 + ty * z / a3).clamp_min(1e-3)
+            X, Y, Z = (c[..., 0] / (fx * a1)).abs(), (c[..., 1] / (fy * a2)).abs(), (z / a3).abs()
+            F = (X.pow(2 / e2) + Y.pow(2 / e2)).pow(e2 / e1) + Z.pow(2 / e1)
+            inside = (F < (1 - margin)).to(torch.uint8)
+            out[sl] = torch.zeros_like(out[sl], dtype=torch.uint8).index_add_(1, node, inside) > 0
         return out
 
     # ------------------------------------------------------------ derivatives
