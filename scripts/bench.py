@@ -7,6 +7,8 @@ Sections:
   model   forward pass (nodes, normals, joints) and forward + image Jacobian of x_a, human model,
           B = 7 and B = 1000 hypotheses (target: forward + J at B = 7 under 10 ms on 2 CPU cores)
   render  one 640x480 frame of the renderer (target: well under a second)
+  cost    frame descriptors of one 640x480 frame with flow (target < 15 ms) and one evaluation
+          of the full cost for B = 7 (target < 10 ms) and B = 1000 (target < 300 ms) hypotheses
 """
 from __future__ import annotations
 
@@ -66,7 +68,46 @@ def bench_render(args, sync):
                                            max(3, args.repeats // 3), sync=sync)}
 
 
-SECTIONS = {"model": bench_model, "render": bench_render}
+def _rendered_pair(W=640, H=480):
+    import math
+
+    from torchtrack import Camera
+    from torchtrack.data.synth import Renderer
+    cam = Camera.default(W, H)
+    r = Renderer("human", cam, seed=1)
+    L = r.model.layout
+    D = math.pi / 180
+    x = L.vector({"root_tz": 4.0, "root_yaw": 20 * D, "l_elbow_flex": 45 * D, "r_shoulder_abd": 30 * D,
+                  "l_hip_flex": 20 * D})
+    xp = L.vector({"root_tz": 4.0, "root_yaw": 18 * D, "l_elbow_flex": 40 * D, "r_shoulder_abd": 27 * D,
+                   "l_hip_flex": 17 * D})
+    return cam, r.render(xp).image, r.render(x).image, xp, x
+
+
+def bench_cost(args, sync):
+    from torchtrack import BodyModel
+    from torchtrack.cost import Objective
+    from torchtrack.image import FeatureConfig, compute_features
+    cam, prev, img, xp, x = _rendered_pair()
+    out = {"descriptors_640x480_ms": median_ms(lambda: compute_features(img, prev, FeatureConfig(device=args.device)),
+                                               args.repeats, sync=sync),
+           "descriptors_no_flow_ms": median_ms(lambda: compute_features(img, None, FeatureConfig(device=args.device)),
+                                               args.repeats, sync=sync)}
+    f = compute_features(img, prev, FeatureConfig(device=args.device))
+    m = BodyModel("human", device=args.device)
+    obj = Objective(m, cam, f, x_prev=xp[None].to(args.device))
+    g = torch.Generator().manual_seed(0)
+    for B in (7, 1000):
+        X = x.expand(B, -1).clone()
+        X[:, m.layout.mask("joint")] += 0.05 * torch.randn(B, int(m.layout.mask("joint").sum()), generator=g)
+        X = m.layout.clamp(X).to(args.device)
+        reps = args.repeats if B == 7 else max(3, args.repeats // 5)
+        out[f"cost_B{B}_ms"] = median_ms(lambda: obj(X), reps, sync=sync)
+        out[f"edge_cost_B{B}_ms"] = median_ms(lambda: obj.edge_cost(X), reps, sync=sync)
+    return out
+
+
+SECTIONS = {"model": bench_model, "render": bench_render, "cost": bench_cost}
 
 
 def main():

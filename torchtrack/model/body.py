@@ -165,10 +165,16 @@ class BodyModel:
             po.append(torch.full_like(idx, o))
         self._pair_node = torch.cat(pn).to(self.device) if pn else torch.zeros(0, dtype=torch.long, device=self.device)
         self._pair_other = torch.cat(po).to(self.device) if po else torch.zeros(0, dtype=torch.long, device=self.device)
+
         jspec = self.spec["joints"]
         self.joint_names = list(jspec)
         self._joint_frame = torch.tensor([f2i[jspec[j]] for j in self.joint_names], **kw)
         self._shape_cache = None
+        if len(self._pair_node):   # keep the pairs within twice the other part's size at rest: only these meet
+            x0 = self.layout.vector(batch=1, dtype=dtype, device=self.device)
+            c = self._canonical_in(x0, self.forward(x0, cache=False), self._pair_node, self._pair_other)[0]
+            near = (c / self._shape_params(x0)[0, self._pair_other, :3]).norm(dim=-1) < 2.0
+            self._pair_node, self._pair_other = self._pair_node[near], self._pair_other[near]
 
     # ------------------------------------------------------------------ basics
     @property
@@ -280,24 +286,30 @@ class BodyModel:
         n = (R * nloc.unsqueeze(-2)).sum(-1)
         return v, n, self.faces, self._vert_part, local
 
+    def _canonical_in(self, x, state, node, other, sl=slice(None)):
+        """Nodes ``node`` (Q,) of hypotheses ``sl`` in the canonical superquadric frames of parts
+        ``other`` (Q,): (B', Q, 3)."""
+        bone_len = torch.where(self._bone_col >= 0, x[:, self._bone_col.clamp_min(0)], torch.zeros_like(x[:, :1]))
+        centre = self._center0 + (self._bone_frac * bone_len).unsqueeze(-1) * self._bone_dir   # (B', P, 3)
+        T = state.part_poses[sl]
+        Rc = T[..., :3, :3] @ self._align                                  # (B', P, 3, 3) canonical → world
+        off = (T[..., None, :3, 3] @ Rc).squeeze(-2) + (centre.unsqueeze(-2) @ self._align).squeeze(-2)
+        return (state.nodes[sl][:, node].unsqueeze(-2) @ Rc[:, other]).squeeze(-2) - off[:, other]
+
     def inside_neighbours(self, x: torch.Tensor, state: BodyState, margin: float = 0.0,
                           chunk: int = 256) -> torch.Tensor:
         """(B, N) bool: nodes lying inside the volume of a kinematically adjacent part (the rims
         of end caps buried in the next limb at a joint), by the superquadric inside-outside
         function with tapering undone (bending ignored), F < (1 − margin). All (node, adjacent
-        part) pairs at once, ``chunk`` hypotheses at a time."""
+        part) pairs at once (those within twice the adjacent part's size in the rest pose),
+        ``chunk`` hypotheses at a time."""
         sp = self._shape_params(x)                                        # (B, P, 9)
         B = x.shape[0]
-        bone_len = torch.where(self._bone_col >= 0, x[:, self._bone_col.clamp_min(0)], torch.zeros_like(x[:, :1]))
-        centre = self._center0 + (self._bone_frac * bone_len).unsqueeze(-1) * self._bone_dir   # (B, P, 3)
-        T = state.part_poses
-        Rc = T[..., :3, :3] @ self._align                                  # (B, P, 3, 3) canonical → world
-        off = (T[..., None, :3, 3] @ Rc).squeeze(-2) + (centre.unsqueeze(-2) @ self._align).squeeze(-2)  # (B, P, 3)
         node, other = self._pair_node, self._pair_other
         out = torch.zeros(B, self.n_nodes, dtype=torch.bool, device=self.device)
         for s0 in range(0, B, chunk):
             sl = slice(s0, min(B, s0 + chunk))
-            c = (state.nodes[sl, node].unsqueeze(-2) @ Rc[sl][:, other]).squeeze(-2) - off[sl][:, other]
+            c = self._canonical_in(x[sl], state, node, other, sl)
             a1, a2, a3, e1, e2, tx, ty = (sp[sl][:, other, i] for i in range(7))
             z = c[..., 2]
             fx = (1 + tx * z / a3).clamp_min(1e-3)
