@@ -2,10 +2,20 @@
 # Regenerate the README's figures (run from the repository root with the package installed).
 # Uses a real background photograph from ../shared/data when it is there, else procedural clutter.
 set -euo pipefail
-bg=../shared/data/backgrounds/polyhaven_lebombo_1k_ldr_preview.jpg
-opt=()
-[ -f "$bg" ] && opt=(--background "$bg")
+data=../shared/data/backgrounds
+opt=(); opt2=()
+[ -f "$data/polyhaven_lebombo_1k_ldr_preview.jpg" ] && opt=(--background "$data/polyhaven_lebombo_1k_ldr_preview.jpg")
+[ -f "$data/skimage_coffee.png" ] && opt2=(--background "$data/skimage_coffee.png")
 tmp=$(mktemp -d)
 torchtrack render --model human --out "$tmp/human" --width 320 --height 240 "${opt[@]}" --image scripts/figures/render_human.jpg
 torchtrack render --model arm --out "$tmp/arm" --width 320 --height 240 "${opt[@]}" --image scripts/figures/render_arm.jpg
+# two frames of a moving body over a cluttered photograph: descriptors (Fig. 2) and cost slices (Figs. 5-6)
+torchtrack render --poses scripts/figures/poses_pair.json --out "$tmp/pair" "${opt2[@]}" --image "$tmp/pair.png"
+torchtrack features "$tmp/pair" --frame 1 --out "$tmp/features"
+python - "$tmp/features/figure2.png" scripts/figures/figure2.jpg <<'PY'
+import sys, cv2
+img = cv2.imread(sys.argv[1]); cv2.imwrite(sys.argv[2], cv2.resize(img, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA))
+PY
+torchtrack cost-slice "$tmp/pair" --frame 1 --param l_elbow_flex,r_shoulder_abd,l_hip_flex,root_yaw --range 20 --out scripts/figures/cost_slice.png > /dev/null
+torchtrack cost-slice "$tmp/pair" --frame 1 --param root_tx,root_tz --range 20 --out scripts/figures/cost_slice_translation.png > /dev/null
 rm -rf "$tmp"
