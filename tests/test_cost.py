@@ -98,13 +98,14 @@ def test_arm_across_the_torso_occludes_torso_nodes():
         front = ~back_facing(st.nodes, st.normals, cam.center)
         occ = occlusion(uv, depth, front, m.node_part, m.occluder_faces, 320, 240)[0]
         rend = r.render(pose)
-        pu = uv[0].round().long()
+        pu = uv[0].round().long().numpy()
         ok = (pu[:, 0] > 1) & (pu[:, 0] < 318) & (pu[:, 1] > 1) & (pu[:, 1] < 238)
         win = np.stack([rend.part[np.clip(pu[:, 1] + dy, 0, 239), np.clip(pu[:, 0] + dx, 0, 319)]
                         for dy in (-2, 0, 2) for dx in (-2, 0, 2)], 1)
-        is_torso_node = (m.node_part == torso) & front[0] & ok
-        under_arm = torch.from_numpy(np.isin(win, arm).all(1)) & is_torso_node
-        clear = torch.from_numpy((win == torso).all(1)) & is_torso_node
+        is_torso_node = ((m.node_part == torso) & front[0]).numpy() & ok
+
+        under_arm = torch.from_numpy(np.isin(win, arm).all(1) & is_torso_node)
+        clear = torch.from_numpy((win == torso).all(1) & is_torso_node)
         assert clear.sum() > 10 and not occ[clear].any()
         if expect_some:
             assert under_arm.sum() >= 5 and occ[under_arm].float().mean() > 0.9
