@@ -163,11 +163,7 @@ class Objective:
         self.rho = robust(self.cfg.robust)
         self.rho_f = robust(self.cfg.robust_flow)
         self.maps = features.stack(["gx", "gy", "motion_boundary"]).to(model.dtype)
-        L = model.layout
         kw = dict(dtype=model.dtype, device=model.device)
-        self.soft = (L.mask("x_i") | L.mask("x_d")).to(model.device)
-        self.plo, self.phi = L.prior_lower.to(**kw), L.prior_upper.to(**kw)
-        self.pscale = L.scale.to(**kw)
         self.prior_mean = None if prior_mean is None else prior_mean.to(**kw)
         self.prior_precision = None if prior_precision is None else prior_precision.to(**kw)
         s = torch.tensor(self.cfg.window ** 2, **kw)
@@ -182,23 +178,18 @@ class Objective:
     # ------------------------------------------------------------------ prior
     def prior(self, x: torch.Tensor) -> torch.Tensor:
         """f_p(x): (B,)."""
-        over = ((x - self.phi).clamp_min(0) + (self.plo - x).clamp_min(0)) / self.pscale
-        f = 0.5 * self.cfg.prior_weight * (over * over * self.soft).sum(-1)
+        return self.prior_gradient_hessian(x, value=True)[0]
+
+    def prior_gradient_hessian(self, x: torch.Tensor, value: bool = False):
+        """∇f_p (B, D) and the diagonal of ∇²f_p (B, D) (both terms are separable); with
+        ``value`` also f_p first."""
+        f, g, h = self.model.layout.prior_box(x, self.cfg.prior_weight)
         if self.prior_mean is not None:
             d = x - self.prior_mean
             f = f + 0.5 * (d * d * self.prior_precision).sum(-1)
-        return f
-
-    def prior_gradient_hessian(self, x: torch.Tensor):
-        """∇f_p (B, D) and the diagonal of ∇²f_p (B, D) (both terms are separable)."""
-        hi, lo = x > self.phi, x < self.plo
-        w = self.cfg.prior_weight * self.soft / self.pscale**2
-        g = w * ((x - self.phi) * hi + (x - self.plo) * lo)
-        h = w * (hi | lo)
-        if self.prior_mean is not None:
-            g = g + self.prior_precision * (x - self.prior_mean)
+            g = g + self.prior_precision * d
             h = h + self.prior_precision.expand_as(x)
-        return g, h
+        return (f, g, h) if value else (g, h)
 
     # --------------------------------------------------------------- the cost
     def __call__(self, x: torch.Tensor, edge_only: bool = False) -> torch.Tensor:

@@ -136,6 +136,16 @@ class ParameterLayout:
         """(D,) diagonal of W = diag(1/scale²)."""
         return (1.0 / self.scale**2).to(dtype=dtype, device=device)
 
+    def prior_box(self, x: torch.Tensor, weight: float = 1.0, groups=("x_i", "x_d")):
+        """Soft box on the prior intervals: ``½ w Σ ((x − hi)₊² + (lo − x)₊²) / scale²`` over the
+        given groups. Returns f (B,), its gradient (B, D) and its Hessian's diagonal (B, D)."""
+        kw = dict(dtype=x.dtype, device=x.device)
+        lo, hi, sc = self.prior_lower.to(**kw), self.prior_upper.to(**kw), self.scale.to(**kw)
+        w = weight * self.mask(*groups).to(**kw) / sc**2
+        over, under = x > hi, x < lo
+        d = torch.where(over, x - hi, torch.where(under, x - lo, torch.zeros_like(x)))
+        return 0.5 * (w * d * d).sum(-1), w * d, w * (over | under)
+
     def clamp(self, x: torch.Tensor) -> torch.Tensor:
         """Project x: (..., D) onto the box [lower, upper]."""
         lo = self.lower.to(dtype=x.dtype, device=x.device)

@@ -1,0 +1,259 @@
+"""The bounded robust optimiser against scipy, robustness to outliers and bad input, and IK."""
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from torchtrack import BodyModel, Camera
+from torchtrack.cost import Objective
+from torchtrack.data.synth import Renderer, procedural_background
+from torchtrack.ik import fit_joints_2d, fit_joints_3d
+from torchtrack.image import compute_features
+from torchtrack.optim import STATUS, BodyProblem, LeastSquares, OptimOptions, minimize
+
+so = pytest.importorskip("scipy.optimize")
+f64 = torch.float64
+
+
+def _random_smooth(B, M, D, seed):
+    g = torch.Generator().manual_seed(seed)
+    A = torch.randn(B, M, D, generator=g, dtype=f64)
+    c = torch.randn(B, M, generator=g, dtype=f64)
+
+    def res(x):
+        y = (A @ x.unsqueeze(-1)).squeeze(-1)
+        return torch.sin(y) + 0.5 * y - c
+
+    def res_np(b):
+        a, cc = A[b].numpy(), c[b].numpy()
+        return lambda x: np.sin(a @ x) + 0.5 * (a @ x) - cc
+    return res, res_np
+
+
+def _rosenbrock(B, seed):
+    g = torch.Generator().manual_seed(seed)
+    a = 1 + torch.rand(B, generator=g, dtype=f64)
+    b = 5 + 10 * torch.rand(B, generator=g, dtype=f64)
+
+    def res(x):
+        return torch.stack([a - x[:, 0], b.sqrt() * (x[:, 1] - x[:, 0] ** 2),
+                            a - x[:, 2], b.sqrt() * (x[:, 3] - x[:, 2] ** 2)], 1)
+
+    def res_np(k):
+        ak, bk = float(a[k]), float(b[k])
+        return lambda x: np.array([ak - x[0], math.sqrt(bk) * (x[1] - x[0] ** 2), ak - x[2],
+                                   math.sqrt(bk) * (x[3] - x[2] ** 2)])
+    return res, res_np
+
+
+@pytest.mark.parametrize("kind,lo,hi", [
+    ("smooth", -0.3, 0.5),        # bounds active at the solution
+    ("smooth", -5.0, 5.0),        # bounds inactive
+    ("rosen", -2.0, 0.8),         # Rosenbrock valley cut by the upper bound
+    ("rosen", -3.0, 3.0),
+])
+def test_matches_scipy_least_squares_trf(kind, lo, hi):
+    B, D = 6, 4
+    res, res_np = _random_smooth(B, 12, D, 1) if kind == "smooth" else _rosenbrock(B, 2)
+    lower, upper = torch.full((D,), lo, dtype=f64), torch.full((D,), hi, dtype=f64)
+    x0 = torch.zeros(B, D, dtype=f64) if kind == "smooth" else torch.full((B, D), -1.0, dtype=f64)
+    r = minimize(LeastSquares(res), x0, lower, upper, options=OptimOptions(max_iter=300, ftol=1e-15, xtol=1e-14))
+    assert ((r.x >= lower) & (r.x <= upper)).all()
+    active = 0
+    for b in range(B):
+        s = so.least_squares(res_np(b), x0[b].numpy(), bounds=(lower.numpy(), upper.numpy()), method="trf",
+                             xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        assert abs(s.cost - float(r.cost[b])) < 1e-9 * (1 + s.cost)
+        assert np.abs(s.x - r.x[b].numpy()).max() < 1e-5
+        active += int(np.any(np.isclose(s.x, lo) | np.isclose(s.x, hi)))
+    assert (active > 0) == (kind == "smooth" and lo == -0.3) or kind == "rosen"
+
+
+@pytest.mark.parametrize("robust,ok", [("lorentzian", True), ("leclerc", True), ("gaussian", False)])
+def test_gross_outliers(robust, ok):
+    g = torch.Generator().manual_seed(0)
+    B, M = 4, 200
+    t = torch.linspace(-1, 1, M, dtype=f64)
+    true = torch.tensor([0.7, -0.4, 1.3], dtype=f64)                 # y = a t² + b t + c
+    y = true[0] * t**2 + true[1] * t + true[2] + 0.02 * torch.randn(B, M, generator=g, dtype=f64)
+    bad = torch.rand(B, M, generator=g) < 0.3
+    y = torch.where(bad, y + 3 + 10 * torch.rand(B, M, generator=g, dtype=f64), y)
+    basis = torch.stack([t**2, t, torch.ones_like(t)], -1)           # (M, 3)
+
+    def res(x):
+        return x @ basis.T - y
+
+    prob = LeastSquares(res, robust=robust, sigma=0.1)
+    lim = torch.full((3,), 10.0, dtype=f64)
+    # robust fits start from the median-level line (the usual robust initialisation)
+    x0 = torch.zeros(B, 3, dtype=f64)
+    x0[:, 2] = y.median(1).values
+    r = minimize(prob, x0, -lim, lim, options=OptimOptions(max_iter=200))
+    err = (r.x - true).abs().amax(1)
+    if ok:
+        assert (err < 0.05).all(), err
+    else:
+        assert (err > 0.3).all(), err
+
+
+def test_never_violates_bounds_or_returns_nan():
+    g = torch.Generator().manual_seed(3)
+    B, D = 64, 5
+    A = torch.randn(B, 9, D, generator=g, dtype=f64)
+    c = torch.randn(B, 9, generator=g, dtype=f64)
+    c[::7, 2] = float("nan")                                         # NaN in the data
+    c[3::11, :] = float("inf")
+
+    def res(x):
+        y = (A @ x.unsqueeze(-1)).squeeze(-1)
+        return torch.tanh(y) * 3 + y ** 3 * 0.1 - c
+
+    lower = -torch.rand(D, generator=g, dtype=f64)
+    upper = torch.rand(D, generator=g, dtype=f64)
+    x0 = torch.randn(B, D, generator=g, dtype=f64) * 3               # many outside the bounds
+    x0[::5, 1] = float("nan")
+    x0[1::9, 0] = float("inf")
+    for robust in ("gaussian", "lorentzian", "leclerc"):
+        r = minimize(LeastSquares(res, robust=robust), x0, lower, upper, options=OptimOptions(max_iter=30))
+        for t in (r.x, r.cost, r.g, r.H):
+            assert torch.isfinite(t).all()
+        assert ((r.x >= lower) & (r.x <= upper)).all()                # never, not even by 1e-9
+        names = r.status_names()
+        assert all(n in STATUS.values() for n in names)
+        bad_rows = ~torch.isfinite(c).all(1)
+        assert all(names[i] == "nonfinite" for i in torch.nonzero(bad_rows).squeeze(1).tolist())
+
+
+def test_degenerate_problems_stay_finite():
+    x0 = torch.randn(3, 4, dtype=f64)
+    lim = torch.full((4,), 2.0, dtype=f64)
+    zero = LeastSquares(lambda x: torch.zeros(x.shape[0], 5, dtype=f64))          # zero residuals and J
+    r = minimize(zero, x0, -lim, lim)
+    assert torch.isfinite(r.x).all() and (r.cost == 0).all() and r.status_names() == ["gtol"] * 3
+    flat = LeastSquares(lambda x: x[:, :1] - 1.0)                                    # rank-1 H
+    r = minimize(flat, x0, -lim, lim, options=OptimOptions(max_iter=50))
+    assert torch.allclose(r.x[:, 0], torch.ones(3, dtype=f64), atol=1e-6) and torch.allclose(r.x[:, 1:], x0[:, 1:].clamp(-2, 2))
+
+
+def test_free_columns_and_held_bounds():
+    """Columns not free never move; a variable pushed against its bound stops exactly on it."""
+    lim = torch.ones(3, dtype=f64)
+
+    def res(x):
+        return torch.stack([x[:, 0] - 5.0, x[:, 1] + 0.3, x[:, 2] - 0.2], 1)
+
+    x0 = torch.zeros(2, 3, dtype=f64)
+    x0[:, 2] = 0.9
+    free = torch.tensor([True, True, False])
+    r = minimize(LeastSquares(res), x0, -lim, lim, free=free)
+    assert torch.equal(r.x[:, 0], torch.ones(2, dtype=f64))          # at the upper bound, gradient outward
+    assert torch.allclose(r.x[:, 1], torch.full((2,), -0.3, dtype=f64))
+    assert torch.equal(r.x[:, 2], x0[:, 2])
+    assert r.g.shape == (2, 2) and r.H.shape == (2, 2, 2)
+
+
+# ------------------------------------------------------------------------------------ IK
+def _random_poses(model, B, seed, spread=1.0):
+    L = model.layout
+    g = torch.Generator().manual_seed(seed)
+    x = L.vector(batch=B, dtype=model.dtype)
+    mid = 0.5 * (L.lower + L.upper)
+    half = 0.5 * (L.upper - L.lower) * spread
+    r = torch.rand(B, L.dim, generator=g, dtype=model.dtype) * 2 - 1
+    ja = L.mask("joint")
+    x = torch.where(ja, (mid + half * r).to(model.dtype), x)
+    x[:, L.index("root_yaw")] = (torch.rand(B, generator=g, dtype=model.dtype) - 0.5) * 2
+    x[:, L.index("root_tz")] = 4.0
+    return L.clamp(x)
+
+
+def test_ik_from_3d_joints(human64):
+    m = human64
+    x = _random_poses(m, 10, 0)
+    tgt = m.joints(x)
+    res = fit_joints_3d(m, tgt)
+    err = (m.joints(res.x) - tgt).norm(dim=-1)
+    assert float(err.max()) < 1e-3                                   # under 1 mm, every joint
+    L = m.layout
+    assert ((res.x >= L.lower) & (res.x <= L.upper)).all()
+
+
+def test_ik_proportions_are_mirrored(human64):
+    m = human64
+    L = m.layout
+    x = _random_poses(m, 3, 1, spread=0.5)
+    for n in ("upper_arm_length", "thigh_length"):
+        x[:, L.index("l_" + n)] *= 1.1
+        x[:, L.index("r_" + n)] *= 1.1
+    tgt = m.joints(x)
+    res = fit_joints_3d(m, tgt, free=("x_a", "x_i"))
+    for i, j in L.mirror_pairs.tolist():
+        if L.groups[i] == "x_i":
+            assert torch.equal(res.x[:, i], res.x[:, j])
+    assert float((m.joints(res.x) - tgt).norm(dim=-1).max()) < 2e-3
+    assert torch.allclose(res.x[:, L.index("l_thigh_length")], x[:, L.index("l_thigh_length")], atol=2e-3)
+
+
+def test_ik_from_2d_joints(human64):
+    """From the default pose (placed by the clicks' image extent, four headings): every fit within
+    3 px, some reproduce every joint to under 0.5 px, the others stop in monocular local minima
+    (see the README); started near the truth, as when tracking, every fit is under 0.5 px."""
+    m = human64
+    cam = Camera.default(640, 480, dtype=f64)
+    x = _random_poses(m, 6, 2, spread=0.5)
+    uv, _ = cam.project(m.joints(x))
+    res = fit_joints_2d(m, cam, uv)
+    e = (cam.project(m.joints(res.x))[0] - uv).norm(dim=-1).amax(1)
+    assert float(e.max()) < 3.0
+    assert int((e < 0.5).sum()) >= 2
+    # started near the truth (as when tracking), the fit is exact
+    x0 = x.clone()
+    x0[:, m.layout.mask("joint")] += 0.05
+    res = fit_joints_2d(m, cam, uv, x0=m.layout.clamp(x0))
+    assert float((cam.project(m.joints(res.x))[0] - uv).norm(dim=-1).max()) < 0.5
+
+
+def test_ik_missing_joints_and_errors(human64):
+    m = human64
+    x = _random_poses(m, 2, 4, spread=0.4)
+    tgt = m.joints(x).clone()
+    tgt[:, 2] = float("nan")                                         # no head
+    res = fit_joints_3d(m, tgt)
+    err = (m.joints(res.x) - m.joints(x)).norm(dim=-1)
+    assert float(err[:, [i for i in range(15) if i != 2]].max()) < 1e-3
+    from torchtrack import InputError
+    with pytest.raises(InputError, match="unknown joint name 'nose'"):
+        fit_joints_3d(m, tgt[:, :1], joint_names=["nose"])
+
+
+# ------------------------------------------------------------------- the image cost
+def test_body_problem_improves_a_perturbed_pose():
+    cam = Camera.default(640, 480)
+    r = Renderer("human", cam, background=procedural_background(640, 480, 7), seed=2)
+    L = r.model.layout
+    D = math.pi / 180
+    truth = L.vector({"root_tz": 4.0, "root_yaw": 15 * D, "l_elbow_flex": 40 * D, "r_shoulder_abd": 35 * D,
+                      "l_hip_flex": 20 * D})
+    f = compute_features(r.render(truth).image)
+    m = BodyModel("human")
+    g = torch.Generator().manual_seed(0)
+    x0 = truth.expand(7, -1).clone()
+    ja = L.mask("joint")
+    x0[:, ja] += (torch.rand(7, int(ja.sum()), generator=g) - 0.5) * 8 * D
+    x0[:, L.index("root_tx")] += 0.03
+    x0 = L.clamp(x0)
+    obj = Objective(m, cam, f)
+    prob = BodyProblem(obj)
+    free = L.mask("x_a")
+    res = minimize(prob, x0, L.lower.float(), L.upper.float(), L.metric(dtype=torch.float32), free,
+                   OptimOptions(max_iter=10))
+    assert (res.cost <= obj(x0) + 1e-6).all()
+    assert ((res.x >= L.lower.float()) & (res.x <= L.upper.float())).all()
+    uv_t, _ = cam.project(m.joints(truth[None]))
+    e0 = (cam.project(m.joints(x0))[0] - uv_t).norm(dim=-1).mean(1)
+    e1 = (cam.project(m.joints(res.x))[0] - uv_t).norm(dim=-1).mean(1)
+    assert float(e1.mean()) < 0.7 * float(e0.mean())                 # joints move towards the truth
+    assert res.H.shape == (7, int(free.sum()), int(free.sum()))
+    ev = torch.linalg.eigvalsh(res.H.double())
+    assert (ev > -1e-6 * ev.abs().amax(-1, keepdim=True)).all()      # H positive semi-definite

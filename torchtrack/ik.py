@@ -1,0 +1,264 @@
+"""Inverse kinematics on the bounded optimiser: fit the body model to 3D joint positions, or to
+2D joint positions through a camera, with joint limits and mirrored left/right proportions.
+
+Initialisation (§5) and retargeting of motion capture use these. Residuals are the model's
+joints minus the targets; their Jacobian is the closed-form derivative of the joint frames'
+positions (the same geometric Jacobian as ``BodyModel.part_jacobian``), so a fit costs a few
+forward-kinematics passes per iteration.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import torch
+
+from .camera import Camera
+from .errors import InputError
+from .model import BodyModel
+from .optim import LeastSquares, OptimOptions, OptimResult, minimize
+
+
+def _joint_index(model: BodyModel, names: Sequence[str] | None) -> list[int]:
+    if names is None:
+        return list(range(len(model.joint_names)))
+    out = []
+    for n in names:
+        if n not in model.joint_names:
+            raise InputError(f"unknown joint name '{n}' (the {model.name} model has: {', '.join(model.joint_names)})")
+        out.append(model.joint_names.index(n))
+    return out
+
+
+def mirror_ties(model: BodyModel, free: torch.Tensor, groups=("x_i", "x_d")) -> torch.Tensor:
+    """(T, 2) (left, right) column pairs of the given groups to tie, both free; right follows left."""
+    L = model.layout
+    g = L.mask(*groups)
+    pairs = [(i, j) for i, j in L.mirror_pairs.tolist() if g[i] and free[i] and free[j]]
+    return torch.tensor(pairs, dtype=torch.long).reshape(-1, 2)
+
+
+def free_mask(model: BodyModel, free) -> torch.Tensor:
+    """A (D,) bool mask from a mask or from group/kind names (e.g. ``("x_a",)``, ``("x_a", "x_i")``)."""
+    if isinstance(free, torch.Tensor):
+        return free.to(torch.bool).cpu()
+    return model.layout.mask(*free)
+
+
+def _joint_jacobian(model: BodyModel, x: torch.Tensor, idx: list[int]):
+    """Joints (B, J, 3) and their Jacobian (B, J, 3, D)."""
+    T = model.frames(x)
+    frames = model._joint_frame[idx]
+    S = model._spatial_jacobian(T, frames)                               # (B, J, 6, Dk)
+    J = model._to_columns(S[..., :3, :], None)                           # (B, J, 3, D)
+    return T[frames, :, :3, 3].transpose(0, 1), J
+
+
+def fit_joints_3d(model: BodyModel, target: torch.Tensor, joint_names: Sequence[str] | None = None,
+                  x0: torch.Tensor | None = None, free=("x_a",), mirror: bool = True, weights=None,
+                  robust: str = "gaussian", sigma: float = 0.02, prior_weight: float = 1.0,
+                  options: OptimOptions | None = None) -> OptimResult:
+    """Fit x so that the model's joints match 3D targets (world coordinates, metres).
+
+    Args:
+        model: the body model.
+        target: (B, J, 3) or (J, 3) joint positions, in the order of ``joint_names`` (default the
+            model's ``joint_names``). NaN targets are ignored (missing joints).
+        x0: (B, D) or (D,) start (default: the layout's default, rooted at the targets' first joint).
+        free: the columns to fit (mask or group names); mirrored x_i/x_d stay equal left and right
+            when ``mirror``.
+        weights: (J,) per-joint weights.
+        robust, sigma: error distribution of the residuals (metres).
+        prior_weight: weight of the soft box keeping x_i, x_d in their prior intervals.
+
+    Returns:
+        ``OptimResult`` (``x`` has the mirrored followers filled in).
+    """
+    idx = _joint_index(model, joint_names)
+    target = torch.as_tensor(target, dtype=model.dtype, device=model.device)
+    if target.ndim == 2:
+        target = target.unsqueeze(0)
+    B = target.shape[0]
+    if target.shape[1:] != (len(idx), 3):
+        raise InputError(f"targets must be (B, {len(idx)}, 3), got {tuple(target.shape)}")
+    valid = torch.isfinite(target).all(-1)                                  # (B, J)
+    tgt = torch.where(valid.unsqueeze(-1), target, torch.zeros_like(target))
+    w = torch.ones(len(idx), dtype=model.dtype, device=model.device) if weights is None else \
+        torch.as_tensor(weights, dtype=model.dtype, device=model.device)
+    wv = (w * valid).sqrt().unsqueeze(-1)                                  # (B, J, 1)
+    if x0 is None:
+        x0 = model.layout.vector(batch=B, dtype=model.dtype, device=model.device)
+        root = tgt[:, 0] if valid[:, 0].all() else model.joints(x0)[:, 0]
+        for k, name in enumerate(("root_tx", "root_ty", "root_tz")):
+            x0[:, model.layout.index(name)] = root[:, k]
+    x0 = torch.atleast_2d(torch.as_tensor(x0, dtype=model.dtype, device=model.device)).expand(B, -1).clone()
+
+    def make(wts, reps=1):
+        t = tgt.repeat(reps, 1, 1)
+
+        def jac(x):
+            j, J = _joint_jacobian(model, x, idx)
+            r = ((j - t) * wts).reshape(x.shape[0], -1)
+            return r, (J * wts.unsqueeze(-1)).reshape(x.shape[0], -1, model.dim)
+        return jac
+
+    return _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight, options)
+
+
+def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_names: Sequence[str] | None = None,
+                  x0: torch.Tensor | None = None, free=("x_a",), mirror: bool = True, weights=None,
+                  robust: str = "gaussian", sigma: float = 2.0, prior_weight: float = 1.0,
+                  options: OptimOptions | None = None) -> OptimResult:
+    """Fit x so that the model's joints project onto 2D targets (pixels) through ``camera``.
+
+    Arguments as ``fit_joints_3d``, with ``target`` (B, J, 2) or (J, 2) pixels and sigma in
+    pixels. Monocular: depth along each limb is ambiguous; the start ``x0`` picks the branch.
+    """
+    idx = _joint_index(model, joint_names)
+    cam = camera.to(dtype=model.dtype, device=model.device)
+    target = torch.as_tensor(target, dtype=model.dtype, device=model.device)
+    if target.ndim == 2:
+        target = target.unsqueeze(0)
+    B = target.shape[0]
+    if target.shape[1:] != (len(idx), 2):
+        raise InputError(f"targets must be (B, {len(idx)}, 2), got {tuple(target.shape)}")
+    valid = torch.isfinite(target).all(-1)
+    tgt = torch.where(valid.unsqueeze(-1), target, torch.zeros_like(target))
+    w = torch.ones(len(idx), dtype=model.dtype, device=model.device) if weights is None else \
+        torch.as_tensor(weights, dtype=model.dtype, device=model.device)
+    wv = (w * valid).sqrt().unsqueeze(-1)
+    yaw_starts = 1
+    if x0 is None:
+        x0 = initial_root_2d(model, cam, tgt, valid, idx)
+        yaw_starts = 4
+    x0 = torch.atleast_2d(torch.as_tensor(x0, dtype=model.dtype, device=model.device)).expand(B, -1).clone()
+
+    def make(wts, reps=1):
+        t = tgt.repeat(reps, 1, 1)
+
+        def jac(x):
+            j, J = _joint_jacobian(model, x, idx)
+            uv, _ = cam.project(j)
+            A = cam.project_jacobian(j)                                    # (B, J, 2, 3)
+            r = ((uv - t) * wts).reshape(x.shape[0], -1)
+            return r, ((A @ J) * wts.unsqueeze(-1)).reshape(x.shape[0], -1, model.dim)
+        return jac
+
+    if yaw_starts == 1:
+        return _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight, options)
+    # the body may face the camera or not: start from four headings, keep the best fit
+    L = model.layout
+    xs = x0.repeat(yaw_starts, 1)
+    for k in range(yaw_starts):
+        xs[k * B:(k + 1) * B, L.index("root_yaw")] = k * 2 * math.pi / yaw_starts
+    res = _staged(model, idx, lambda w, reps=1: make(w, reps * yaw_starts), wv.repeat(yaw_starts, 1, 1), xs, free,
+                  mirror, robust, sigma, prior_weight, options)
+    best = res.cost.view(yaw_starts, B).argmin(0) * B + torch.arange(B, device=res.cost.device)
+    return OptimResult(res.x[best], res.cost[best], res.g[best], res.H[best], res.iterations[best], res.status[best],
+                       res.lam[best], res.free)
+
+
+TRUNK = ("pelvis", "thorax", "head", "l_shoulder", "r_shoulder", "l_hip", "r_hip")
+
+
+def initial_root_2d(model: BodyModel, camera: Camera, target: torch.Tensor, valid: torch.Tensor, idx) -> torch.Tensor:
+    """A start for a 2D fit: the default pose placed so that its trunk's image size and position
+    match the targets' (depth from the ratio of the model's to the clicks' trunk extent)."""
+    L = model.layout
+    B = target.shape[0]
+    x0 = L.vector(batch=B, dtype=model.dtype, device=model.device)
+    j0 = model.joints(x0)[:, idx]                                          # default pose, root at 4 m
+    uv0, z0 = camera.project(j0)
+    trunk = torch.tensor([model.joint_names[i] in TRUNK for i in idx], device=valid.device)
+    if int((valid & trunk).sum(1).min()) >= 3:                            # the trunk's extent hardly
+        valid = valid & trunk                                             # depends on the pose
+    v = valid.to(target.dtype)
+    cnt = v.sum(1).clamp_min(1)
+    def spread(u):
+        mu = (u * v[..., None]).sum(1) / cnt[:, None]
+        return mu, (((u - mu[:, None]) ** 2).sum(-1) * v).sum(1).div(cnt).sqrt()
+    mt, st = spread(target)
+    m0, s0 = spread(uv0)
+    depth = z0.mean(1) * (s0 / st.clamp_min(1e-6)).clamp(0.2, 20)
+    ray = torch.linalg.solve(camera.K.to(target), torch.cat([mt, torch.ones_like(mt[:, :1])], -1).unsqueeze(-1))[..., 0]
+    p_cam = ray * depth[:, None]                                          # the clicks' centre, camera frame
+    p_world = (p_cam - camera.t.to(target)) @ camera.R.to(target)
+    centre0 = (j0 * v[..., None]).sum(1) / cnt[:, None] - x0[:, [L.index("root_tx"), L.index("root_ty"),
+                                                                 L.index("root_tz")]]
+    for k, n in enumerate(("root_tx", "root_ty", "root_tz")):
+        x0[:, L.index(n)] = p_world[:, k] - centre0[:, k]
+    return L.clamp(x0)
+
+
+LIMB_STARTS = {"shoulder": [(0.0, 0.2), (2.6, 0.0), (0.0, 2.6), (1.4, 0.0)],   # (flex, abd) radians
+               "hip": [(0.0, 0.0), (1.4, 0.0), (-0.4, 0.0), (0.7, 0.6)]}
+
+
+def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight, options) -> OptimResult:
+    """Three stages: (1) the root and spine on the trunk joints, so the limbs do not twist to make
+    up for a wrongly turned body; (2) the limbs, from several starting configurations of each
+    shoulder and hip (batched), since a 3-DOF Euler joint started hanging down cannot always reach
+    a raised target within its limits; each limb then takes the start that fits its own joints
+    best; (3) everything from that composite."""
+    free = free_mask(model, free)
+    names = [model.joint_names[i] for i in idx]
+    trunk = torch.tensor([n in TRUNK for n in names], dtype=wv.dtype, device=wv.device)
+    L = model.layout
+    B = x0.shape[0]
+    stage1 = free & (L.mask("root") | torch.tensor([n.startswith(("spine_", "neck_")) for n in L.names]))
+    if stage1.any() and (trunk > 0).sum() >= 3:
+        j1 = make(wv * trunk[None, :, None])
+        x0 = _fit(model, j1, x0, stage1, mirror, robust, sigma, prior_weight, options).x
+    limbs = [(side, joint, part) for side in "lr" for joint, part in (("shoulder", ("elbow", "wrist")),
+                                                                       ("hip", ("knee", "ankle")))
+             if f"{side}_{joint}_flex" in L._index and free[L.index(f"{side}_{joint}_flex")]
+             and any(f"{side}_{p}" in names for p in part)]
+    S = max((len(LIMB_STARTS[j]) for _, j, _ in limbs), default=1)
+    if S > 1:
+        starts = x0.repeat(S, 1)                                           # (S·B, D), start-major
+        for side, joint, _ in limbs:
+            cfgs = LIMB_STARTS[joint]
+            for k in range(S):
+                flex, abd = cfgs[k % len(cfgs)]
+                starts[k * B:(k + 1) * B, L.index(f"{side}_{joint}_flex")] = flex
+                starts[k * B:(k + 1) * B, L.index(f"{side}_{joint}_abd")] = abd
+        starts = L.clamp(starts)
+        jS = make(wv.repeat(S, 1, 1), S)
+        limbs_only = free & ~stage1 if stage1.any() else free               # the trunk stays as stage 1 put it
+        xs = _fit(model, jS, starts, limbs_only, mirror, robust, sigma, prior_weight, options).x.view(S, B, -1)
+        r = jS(xs.reshape(S * B, -1))[0].view(S, B, len(idx), -1).pow(2).sum(-1)   # (S, B, J) residual²
+        best = r.sum(-1).argmin(0)                                          # (B,)
+        x0 = xs[best, torch.arange(B)].clone()
+        for side, joint, part in limbs:
+            cols = [i for i, n in enumerate(L.names) if n.startswith(f"{side}_") and L.kinds[i] == "joint"
+                    and (n.startswith(f"{side}_{joint}") or any(n.startswith(f"{side}_{p}") for p in
+                                                              {"shoulder": ("elbow", "wrist", "forearm"),
+                                                               "hip": ("knee", "ankle")}[joint]))]
+            js = [names.index(f"{side}_{p}") for p in part if f"{side}_{p}" in names]
+            k = r[:, :, js].sum(-1).argmin(0)                              # this limb's best start
+            x0[:, cols] = xs[k, torch.arange(B)][:, cols]
+    j2 = make(wv)
+    return _fit(model, j2, x0, free, mirror, robust, sigma, prior_weight, options)
+
+
+def _fit(model, jacobian, x0, free, mirror, robust, sigma, prior_weight, options) -> OptimResult:
+    L = model.layout
+    free = free_mask(model, free)
+    ties = mirror_ties(model, free) if mirror else torch.zeros(0, 2, dtype=torch.long)
+    if len(ties):
+        free = free.clone()
+        free[ties[:, 1]] = False
+
+    upright = torch.zeros(L.dim, dtype=x0.dtype, device=x0.device)    # weak: resolves pelvis pitch vs spine
+    for n in ("root_pitch", "root_roll"):                               # and hips, which joints cannot see
+        upright[L.index(n)] = 1.0 / 5.0 ** 2
+
+    def prior(x):
+        f, g, h = L.prior_box(x, prior_weight)
+        return f + 0.5 * (upright * x * x).sum(-1), g + upright * x, h + upright
+
+    prob = LeastSquares(lambda x: jacobian(x)[0], jacobian, robust=robust, sigma=sigma, prior=prior, ties=ties)
+    opt = options or OptimOptions(max_iter=100, gtol=1e-10)
+    res = minimize(prob, x0, L.lower.to(x0), L.upper.to(x0), L.metric(dtype=x0.dtype, device=x0.device), free, opt)
+    res.x = prob.tie(res.x)
+    return res

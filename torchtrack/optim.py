@@ -1,0 +1,307 @@
+"""Robust, bound-consistent continuous optimisation (§4.1, eqs. 8–11), batched over hypotheses.
+
+``minimize(problem, x0, lower, upper, metric, free)`` runs a damped Newton trust-region method on
+B problems at once: every hypothesis has its own damping λ, active set, iteration count and
+status; there is no Python loop over hypotheses.
+
+Each iteration, per hypothesis:
+
+1. **Active set** (gradient projection, §4.1): a free variable at its lower bound with g > 0, or at
+   its upper bound with g < 0, is held for the step.
+2. **Step** (eq. 11): solve ``(H + λ W) δ = −g`` on the other variables (Cholesky; a failed
+   factorisation raises λ), then project ``x + δ`` onto the box.
+3. **Trust region**: the ratio of actual to predicted decrease, with the projected step, accepts
+   the step and shrinks λ (Nielsen's rule), or rejects it and raises λ.
+4. **Convergence**: projected gradient (``gtol``), step length in the metric (``xtol``), relative
+   decrease (``ftol``), or ``max_iter``.
+
+Bounds are never violated (every iterate is a projection onto the box) and no NaN leaves: NaN
+or infinite starting values are replaced by the box's midpoint, a step whose cost or derivatives
+are not finite is rejected, and a hypothesis whose linearisation is not finite stops with status
+``nonfinite`` at its last finite iterate.
+
+Problems provide ``cost(x) → (B,)`` and ``linearize(x, free) → (f (B,), g (B, F), H (B, F, F))``
+over the F free columns. ``LeastSquares`` builds one from residuals (robust, eqs. 8–10);
+``BodyProblem`` from the image cost of ``torchtrack.cost.Objective``.
+
+Robust Hessians (eq. 9) are kept positive semi-definite by **clamping**: the second-order factor
+``ρ' + 2ρ'' s`` of each residual's Gauss-Newton term is clamped at 0 (a scalar residual), and the
+rank-one ``2ρ'' (JᵀΔr)(JᵀΔr)ᵀ`` term of a vector residual is kept only where ρ'' > 0. With the prior's
+positive diagonal and λW > 0, the system of eq. 11 is positive definite.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import torch
+
+from .cost.robust import robust as robust_fn
+
+STATUS = {0: "running", 1: "gtol", 2: "xtol", 3: "ftol", 4: "max_iter", 5: "lambda_max", 6: "nonfinite"}
+RUNNING, GTOL, XTOL, FTOL, MAX_ITER, LAMBDA_MAX, NONFINITE = range(7)
+
+
+@dataclass
+class OptimOptions:
+    """Options of ``minimize``.
+
+    Attributes:
+        max_iter: iterations (each one linearisation and one trial cost).
+        gtol: stop when the projected gradient's largest |g_i| · scale_i is below this.
+        xtol: stop when the accepted step's metric length sqrt(δᵀWδ) is below this.
+        ftol: stop when an accepted step lowers the cost by less than ftol · (1 + |f|).
+        lambda0: initial damping λ (the metric W sets the units).
+        lambda_max: stop (status ``lambda_max``) when λ exceeds this.
+        accept: minimum ratio of actual to predicted decrease to accept a step.
+    """
+
+    max_iter: int = 20
+    gtol: float = 1e-8
+    xtol: float = 1e-9
+    ftol: float = 1e-12
+    lambda0: float = 1e-3
+    lambda_max: float = 1e12
+    accept: float = 1e-4
+
+
+@dataclass
+class OptimResult:
+    """Per hypothesis: x (B, D), cost (B,), gradient g (B, F) and Hessian H (B, F, F) over the free
+    columns at x (what the tracker eigen-decomposes, Fig. 4), iterations (B,), status (B,) long
+    (``STATUS`` names it), final λ (B,); ``free`` (D,) bool."""
+
+    x: torch.Tensor
+    cost: torch.Tensor
+    g: torch.Tensor
+    H: torch.Tensor
+    iterations: torch.Tensor
+    status: torch.Tensor
+    lam: torch.Tensor
+    free: torch.Tensor
+    history: list = field(default_factory=list)
+
+    def status_names(self) -> list[str]:
+        return [STATUS[int(s)] for s in self.status]
+
+
+def _sanitize(x, lower, upper):
+    mid = torch.where(torch.isfinite(lower) & torch.isfinite(upper), 0.5 * (lower + upper),
+                      torch.where(torch.isfinite(lower), lower, torch.where(torch.isfinite(upper), upper, 0.0)))
+    x = torch.where(torch.isfinite(x), x, mid.expand_as(x))
+    return torch.maximum(torch.minimum(x, upper), lower)
+
+
+def _finite_rows(*ts):
+    ok = None
+    for t in ts:
+        r = torch.isfinite(t).reshape(t.shape[0], -1).all(1)
+        ok = r if ok is None else ok & r
+    return ok
+
+
+def minimize(problem, x0: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor, metric: torch.Tensor | None = None,
+             free: torch.Tensor | None = None, options: OptimOptions | None = None,
+             callback: Callable | None = None) -> OptimResult:
+    """Minimise B bounded problems at once.
+
+    Args:
+        problem: has ``cost(x) → (B,)`` and ``linearize(x, free) → (f, g (B, F), H (B, F, F))``.
+        x0: (B, D) starting points (NaN/inf allowed: replaced by the box midpoint).
+        lower, upper: (D,) bounds (±inf allowed).
+        metric: (D,) diagonal of W (default ones); ``scale = 1/sqrt(W)``.
+        free: (D,) bool, the columns to optimise (default all); the others stay at x0.
+        options: ``OptimOptions``. callback: called as ``callback(iteration, x, f)``.
+
+    Returns:
+        ``OptimResult``.
+    """
+    opt = options or OptimOptions()
+    x0 = torch.atleast_2d(x0)
+    B, D = x0.shape
+    dt, dev = x0.dtype, x0.device
+    lower = lower.to(dtype=dt, device=dev).expand(D)
+    upper = upper.to(dtype=dt, device=dev).expand(D)
+    free = torch.ones(D, dtype=torch.bool, device=dev) if free is None else free.to(dev)
+    W = (torch.ones(D, dtype=dt, device=dev) if metric is None else metric.to(dtype=dt, device=dev))[free]
+    scale = W.rsqrt()
+    lo, hi = lower[free], upper[free]
+    F = int(free.sum())
+    x = _sanitize(x0.clone(), lower, upper)
+    f, g, H = problem.linearize(x, free)
+    ok = _finite_rows(f, g, H)
+    status = torch.where(ok, RUNNING, NONFINITE).to(torch.long)
+    f = torch.where(ok, f, torch.zeros_like(f))
+    g = torch.where(ok[:, None], g, torch.zeros_like(g))
+    H = torch.where(ok[:, None, None], H, torch.eye(F, dtype=dt, device=dev).expand(B, F, F))
+    lam = torch.full((B,), opt.lambda0, dtype=dt, device=dev)
+    nu = torch.full((B,), 2.0, dtype=dt, device=dev)
+    iters = torch.zeros(B, dtype=torch.long, device=dev)
+    eye = torch.eye(F, dtype=dt, device=dev)
+    history = []
+    tiny = 1e-12
+    for it in range(opt.max_iter):
+        run = status == RUNNING
+        if not bool(run.any()):
+            break
+        xf = x[:, free]
+        held = ((xf <= lo + tiny) & (g > 0)) | ((xf >= hi - tiny) & (g < 0))        # active set
+        pg = torch.where(held, torch.zeros_like(g), g)
+        conv_g = (pg.abs() * scale).amax(1) < opt.gtol
+        status = torch.where(run & conv_g, GTOL, status)
+        run = status == RUNNING
+        if not bool(run.any()):
+            break
+        keep = (~held).to(dt)
+        A = H * keep[:, :, None] * keep[:, None, :] + torch.diag_embed(lam[:, None] * W + (1 - keep) * 1.0)
+        Lc, info = torch.linalg.cholesky_ex(A)
+        good = info == 0
+        delta = torch.cholesky_solve(-pg.unsqueeze(-1), torch.where(good[:, None, None], Lc, eye)).squeeze(-1)
+        delta = torch.where(good[:, None], delta, torch.zeros_like(delta))
+        xt = x.clone()
+        xt[:, free] = torch.maximum(torch.minimum(xf + delta, hi), lo)
+        dp = xt[:, free] - xf
+        pred = -((g * dp).sum(1) + 0.5 * (dp.unsqueeze(1) @ H @ dp.unsqueeze(-1)).reshape(B))
+        ft = problem.cost(xt)
+        actual = f - ft
+        ratio = actual / torch.where(pred.abs() > 0, pred, torch.full_like(pred, tiny))
+        step_ok = good & torch.isfinite(ft) & (pred > 0) & (ratio > opt.accept) & run
+        step_len = torch.sqrt((dp * dp * W).sum(1))
+        # λ update (Nielsen): shrink on success, grow on failure
+        shrink = torch.clamp(1 - (2 * ratio.clamp(max=1.0) - 1) ** 3, min=1 / 3)
+        lam = torch.where(step_ok, lam * shrink, torch.where(run, lam * nu, lam))
+        nu = torch.where(step_ok, torch.full_like(nu, 2.0), torch.where(run, nu * 2, nu))
+        iters = iters + run.long()
+        if bool(step_ok.any()):
+            fn, gn, Hn = problem.linearize(xt, free)
+            fin = _finite_rows(fn, gn, Hn)
+            upd = step_ok & fin
+            status = torch.where(step_ok & ~fin, NONFINITE, status)
+            small_f = upd & (actual < opt.ftol * (1 + f.abs()))
+            x = torch.where(upd[:, None], xt, x)
+            f = torch.where(upd, fn, f)
+            g = torch.where(upd[:, None], gn, g)
+            H = torch.where(upd[:, None, None], Hn, H)
+            status = torch.where(upd & (step_len < opt.xtol), XTOL, status)
+            status = torch.where((status == RUNNING) & small_f, FTOL, status)
+        status = torch.where((status == RUNNING) & (lam > opt.lambda_max), LAMBDA_MAX, status)
+        history.append(f.detach().clone())
+        if callback:
+            callback(it, x, f)
+    status = torch.where(status == RUNNING, MAX_ITER, status)
+    return OptimResult(x, f, g, H, iters, status, lam, free, history)
+
+
+# ---------------------------------------------------------------------------- problems
+def _per_sample_jacobian(fn, x):
+    """∂fn(x)/∂x per row, (B, M, D), by forward mode over a shared offset (rows are independent)."""
+    z = torch.zeros(x.shape[1], dtype=x.dtype, device=x.device)
+    return torch.func.jacfwd(lambda zz: fn(x + zz))(z)
+
+
+class LeastSquares:
+    """Robust least squares ``f(x) = ½ Σ_k ρ(r_k(x)²)`` (eqs. 8–10), batched.
+
+    Args:
+        residual: ``x (B, D) → r (B, M)``.
+        jacobian: optional ``x → (r (B, M), J (B, M, D))``; default forward-mode autodiff.
+        robust: ``gaussian``, ``lorentzian`` or ``leclerc``; sigma, nu: its σ and ν.
+        prior: optional ``x → (f_p (B,), ∇f_p (B, D), diag ∇²f_p (B, D))``.
+        ties: (T, 2) long, pairs (master, follower): the follower column always takes the
+            master's value (mirrored left/right proportions); only masters may be free.
+    """
+
+    def __init__(self, residual, jacobian=None, robust="gaussian", sigma=1.0, nu=1.0, prior=None, ties=None):
+        self.residual, self.jacobian = residual, jacobian
+        self.rho = robust_fn(robust)
+        self.sigma, self.nu, self.prior = sigma, nu, prior
+        self.ties = None if ties is None or len(ties) == 0 else torch.as_tensor(ties, dtype=torch.long)
+
+    def tie(self, x: torch.Tensor) -> torch.Tensor:
+        if self.ties is None:
+            return x
+        x = x.clone()
+        x[:, self.ties[:, 1]] = x[:, self.ties[:, 0]]
+        return x
+
+    def cost(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.tie(x)
+        r = self.residual(x)
+        f = 0.5 * self.rho(r * r, self.sigma, self.nu).rho.sum(1)
+        if self.prior is not None:
+            f = f + self.prior(x)[0]
+        return f
+
+    def linearize(self, x: torch.Tensor, free: torch.Tensor):
+        x = self.tie(x)
+        if self.jacobian is not None:
+            r, J = self.jacobian(x)
+        else:
+            r = self.residual(x)
+            J = _per_sample_jacobian(self.residual, x)
+        if self.ties is not None:                                   # the follower moves with its master
+            J = J.clone()
+            J[..., self.ties[:, 0]] += J[..., self.ties[:, 1]]
+        J = J[..., free]
+        R = self.rho(r * r, self.sigma, self.nu)
+        f = 0.5 * R.rho.sum(1)
+        g = (J * (R.d1 * r).unsqueeze(-1)).sum(1)                   # eq. 8
+        w2 = (R.d1 + 2 * R.d2 * r * r).clamp_min(0)                  # eq. 9, clamped
+        H = J.transpose(1, 2) @ (J * w2.unsqueeze(-1))
+        if self.prior is not None:
+            fp, gp, hp = self.prior(x)
+            if self.ties is not None:
+                gp = gp.clone()
+                gp[:, self.ties[:, 0]] += gp[:, self.ties[:, 1]]
+                hp = hp.clone()
+                hp[:, self.ties[:, 0]] += hp[:, self.ties[:, 1]]
+            f = f + fp
+            g = g + gp[:, free]
+            H = H + torch.diag_embed(hp[:, free])
+        return f, g, H
+
+
+class BodyProblem:
+    """The image cost of ``torchtrack.cost.Objective`` as an optimisation problem.
+
+    g and H are assembled from the objective's linearised blocks (eqs. 8–10): per edge candidate
+    ``½ π ρ(e²)`` with the rim point's Jacobian, per interior node ``½ κ ρ_f(|Δr|²)``, plus the
+    prior; the association is re-made at every linearisation and held fixed in between.
+    """
+
+    def __init__(self, objective, edge_only: bool = False):
+        self.obj, self.edge_only = objective, edge_only
+
+    def cost(self, x):
+        return self.obj(x, edge_only=self.edge_only)
+
+    def linearize(self, x, free):
+        obj, cfg = self.obj, self.obj.cfg
+        res = obj.evaluate(x, edge_only=self.edge_only, linearize=True, cols=free)
+        B, F, N = x.shape[0], int(free.sum()), res.n_nodes
+        g = x.new_zeros(B, F)
+        H = x.new_zeros(B, F, F)
+        E = res.edge
+        if E.jacobian is not None and E.jacobian.shape[0]:
+            a = E.assoc
+            R = obj.rho(E.residual ** 2, cfg.sigma_edge, cfg.nu)
+            e = E.residual
+            gk = a.per_node(E.coeff * R.d1 * e)                     # Σ_a π ρ' e, per rim point
+            hk = a.per_node(E.coeff * (R.d1 + 2 * R.d2 * e * e).clamp_min(0))
+            Jk = E.jacobian                                         # (K, F)
+            g.index_add_(0, a.batch, Jk * gk[:, None])
+            H.index_add_(0, a.batch, Jk.unsqueeze(2) * (Jk * hk[:, None]).unsqueeze(1))
+        Fl = res.flow
+        if Fl is not None and Fl.jacobian is not None and Fl.batch.numel():
+            r = Fl.residual
+            s = (r * r).sum(-1)
+            R = obj.rho_f(s, cfg.sigma_flow, cfg.nu)
+            Jr = (Fl.jacobian * r.unsqueeze(-1)).sum(1)              # (M, F): Jᵀ r
+            g.index_add_(0, Fl.batch, Jr * (Fl.coeff * R.d1)[:, None])
+            JtJ = Fl.jacobian.transpose(1, 2) @ Fl.jacobian           # (M, F, F)
+            rank1 = Jr.unsqueeze(2) * Jr.unsqueeze(1)
+            H.index_add_(0, Fl.batch, Fl.coeff[:, None, None] * (R.d1[:, None, None] * JtJ
+                                                               + 2 * R.d2.clamp_min(0)[:, None, None] * rank1))
+        g, H = g / N, H / N
+        gp, hp = obj.prior_gradient_hessian(x)
+        return res.cost, g + gp[:, free], H + torch.diag_embed(hp[:, free])
