@@ -9,6 +9,7 @@ Sections:
   render  one 640x480 frame of the renderer (target: well under a second)
   cost    frame descriptors of one 640x480 frame with flow (target < 15 ms) and one evaluation
           of the full cost for B = 7 (target < 10 ms) and B = 1000 (target < 300 ms) hypotheses
+  optim   one optimisation of B = 7 hypotheses on a rendered frame, 10 iterations (target < 150 ms)
 """
 from __future__ import annotations
 
@@ -107,7 +108,28 @@ def bench_cost(args, sync):
     return out
 
 
-SECTIONS = {"model": bench_model, "render": bench_render, "cost": bench_cost}
+def bench_optim(args, sync):
+    from torchtrack import BodyModel
+    from torchtrack.cost import Objective
+    from torchtrack.image import FeatureConfig, compute_features
+    from torchtrack.optim import BodyProblem, OptimOptions, minimize
+    cam, prev, img, xp, x = _rendered_pair()
+    f = compute_features(img, prev, FeatureConfig(device=args.device))
+    m = BodyModel("human", device=args.device)
+    L = m.layout
+    obj = Objective(m, cam, f, x_prev=xp[None].to(args.device))
+    g = torch.Generator().manual_seed(0)
+    X = x.expand(7, -1).clone()
+    X[:, L.mask("joint")] += 0.05 * torch.randn(7, int(L.mask("joint").sum()), generator=g)
+    X = L.clamp(X).to(args.device)
+    lo, hi, W = (t.float().to(args.device) for t in (L.lower, L.upper, L.metric()))
+    free = L.mask("x_a")
+    opts = OptimOptions(max_iter=10, gtol=0, xtol=0, ftol=0)        # exactly 10 iterations
+    run = lambda: minimize(BodyProblem(obj), X, lo, hi, W, free, opts)  # noqa: E731
+    return {"optimise_B7_10_iterations_ms": median_ms(run, max(3, args.repeats // 3), warmup=1, sync=sync)}
+
+
+SECTIONS = {"model": bench_model, "render": bench_render, "cost": bench_cost, "optim": bench_optim}
 
 
 def main():

@@ -21,7 +21,8 @@ are not finite is rejected, and a hypothesis whose linearisation is not finite s
 ``nonfinite`` at its last finite iterate.
 
 Problems provide ``cost(x) → (B,)`` and ``linearize(x, free) → (f (B,), g (B, F), H (B, F, F))``
-over the F free columns. ``LeastSquares`` builds one from residuals (robust, eqs. 8–10);
+over the F free columns; each iteration linearises at its trial point once, and an accepted
+trial's derivatives serve the next step. ``LeastSquares`` builds one from residuals (robust, eqs. 8–10);
 ``BodyProblem`` from the image cost of ``torchtrack.cost.Objective``.
 
 Robust Hessians (eq. 9) are kept positive semi-definite by **clamping**: the second-order factor
@@ -47,7 +48,7 @@ class OptimOptions:
     """Options of ``minimize``.
 
     Attributes:
-        max_iter: iterations (each one linearisation and one trial cost).
+        max_iter: iterations (each one linearisation, at the trial point).
         gtol: stop when the projected gradient's largest |g_i| · scale_i is below this.
         xtol: stop when the accepted step's metric length sqrt(δᵀWδ) is below this.
         ftol: stop when an accepted step lowers the cost by less than ftol · (1 + |f|).
@@ -162,7 +163,7 @@ def minimize(problem, x0: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor
         xt[:, free] = torch.maximum(torch.minimum(xf + delta, hi), lo)
         dp = xt[:, free] - xf
         pred = -((g * dp).sum(1) + 0.5 * (dp.unsqueeze(1) @ H @ dp.unsqueeze(-1)).reshape(B))
-        ft = problem.cost(xt)
+        ft, gt, Ht = problem.linearize(xt, free)   # the trial's derivatives serve the next step if accepted
         actual = f - ft
         ratio = actual / torch.where(pred.abs() > 0, pred, torch.full_like(pred, tiny))
         step_ok = good & torch.isfinite(ft) & (pred > 0) & (ratio > opt.accept) & run
@@ -173,7 +174,7 @@ def minimize(problem, x0: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor
         nu = torch.where(step_ok, torch.full_like(nu, 2.0), torch.where(run, nu * 2, nu))
         iters = iters + run.long()
         if bool(step_ok.any()):
-            fn, gn, Hn = problem.linearize(xt, free)
+            fn, gn, Hn = ft, gt, Ht
             fin = _finite_rows(fn, gn, Hn)
             upd = step_ok & fin
             status = torch.where(step_ok & ~fin, NONFINITE, status)
@@ -261,6 +262,23 @@ class LeastSquares:
         return f, g, H
 
 
+def weighted_gram(batch: torch.Tensor, rows: torch.Tensor, w: torch.Tensor, B: int) -> torch.Tensor:
+    """Σ_k w_k r_k r_kᵀ per hypothesis, (B, F, F), for rows (K, F) of hypotheses ``batch`` (K,),
+    sorted by hypothesis: rows are laid out padded per hypothesis and multiplied in one bmm."""
+    K, F = rows.shape
+    if K == 0:
+        return rows.new_zeros(B, F, F)
+    counts = torch.bincount(batch, minlength=B)
+    R = int(counts.max())
+    start = torch.cumsum(counts, 0) - counts
+    pos = torch.arange(K, device=rows.device) - start[batch]
+    P = rows.new_zeros(B, R, F)
+    P[batch, pos] = rows
+    Pw = rows.new_zeros(B, R, F)
+    Pw[batch, pos] = rows * w[:, None]
+    return P.transpose(1, 2) @ Pw
+
+
 class BodyProblem:
     """The image cost of ``torchtrack.cost.Objective`` as an optimisation problem.
 
@@ -290,7 +308,7 @@ class BodyProblem:
             hk = a.per_node(E.coeff * (R.d1 + 2 * R.d2 * e * e).clamp_min(0))
             Jk = E.jacobian                                         # (K, F)
             g.index_add_(0, a.batch, Jk * gk[:, None])
-            H.index_add_(0, a.batch, Jk.unsqueeze(2) * (Jk * hk[:, None]).unsqueeze(1))
+            H = H + weighted_gram(a.batch, Jk, hk, B)
         Fl = res.flow
         if Fl is not None and Fl.jacobian is not None and Fl.batch.numel():
             r = Fl.residual
@@ -298,10 +316,10 @@ class BodyProblem:
             R = obj.rho_f(s, cfg.sigma_flow, cfg.nu)
             Jr = (Fl.jacobian * r.unsqueeze(-1)).sum(1)              # (M, F): Jᵀ r
             g.index_add_(0, Fl.batch, Jr * (Fl.coeff * R.d1)[:, None])
-            JtJ = Fl.jacobian.transpose(1, 2) @ Fl.jacobian           # (M, F, F)
-            rank1 = Jr.unsqueeze(2) * Jr.unsqueeze(1)
-            H.index_add_(0, Fl.batch, Fl.coeff[:, None, None] * (R.d1[:, None, None] * JtJ
-                                                               + 2 * R.d2.clamp_min(0)[:, None, None] * rank1))
+            # κ [ρ' JᵀJ + 2 ρ''₊ (Jᵀr)(Jᵀr)ᵀ]: three rows per node (the two of J, and Jᵀr)
+            rows = torch.stack([Fl.jacobian[:, 0], Fl.jacobian[:, 1], Jr], 1).reshape(-1, F)
+            w = torch.stack([Fl.coeff * R.d1, Fl.coeff * R.d1, 2 * Fl.coeff * R.d2.clamp_min(0)], 1).reshape(-1)
+            H = H + weighted_gram(Fl.batch.repeat_interleave(3), rows, w, B)
         g, H = g / N, H / N
         gp, hp = obj.prior_gradient_hessian(x)
         return res.cost, g + gp[:, free], H + torch.diag_embed(hp[:, free])
