@@ -210,6 +210,49 @@ def cmd_cost_slice(args) -> int:
     return 0
 
 
+def cmd_track(args) -> int:
+    from .track.run import track_sequence, write_result
+    res = track_sequence(args.seq, model=args.model, method=args.method, hypotheses=args.hypotheses,
+                         directions=args.directions, factor=args.factor, frames=args.frames, seed=args.seed,
+                         video=args.video, camera=args.camera, init=args.init, overlay=args.overlay,
+                         iterations=args.iterations, progress=not args.quiet, velocity=args.velocity)
+    write_result(res, args.out)
+    t = res["time_per_frame"]
+    print(json.dumps({"result": str(args.out), "model": res["model"], "frames": len(t),
+                      "frames_per_second": round(len(t) / max(sum(t), 1e-9), 3), "init": res.get("init")}))
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from .data.sequence import load_gt
+    from .eval.metrics import evaluate
+    from .track.run import load_result
+    res = load_result(args.result)
+    gt = load_gt(args.gt)
+    ev = evaluate(res, gt, args.result)
+    if args.plot:
+        import cv2
+        import numpy as np
+
+        from .viz import line_plot
+        fr = res.get("frames") or list(range(len(res["joints3d"])))
+        a = line_plot(fr, {"MPJPE (mm)": ev["per_frame"]["mpjpe_mm"]}, "root-relative 3D error", "frame", "mm")
+        b = line_plot(fr, {"2D error (px)": ev["per_frame"]["error_2d_px"]}, "mean 2D joint error", "frame", "px")
+        cv2.imwrite(str(args.plot), np.concatenate([a, b], 0))
+    if not args.per_frame:
+        ev.pop("per_frame")
+    print(json.dumps(ev))
+    return 0
+
+
+def cmd_experiment(args) -> int:
+    from .data.experiments import run_experiment
+    summary = run_experiment(args.which, args.out, frames=args.frames, methods=args.methods.split(","),
+                             background=args.background, seed=args.seed, progress=not args.quiet)
+    print(json.dumps(summary))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="torchtrack", description="Robust multiple-hypothesis 3D human tracking")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -257,6 +300,43 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--edge-only", action="store_true", help="the edge-only cost used to score samples")
     p.add_argument("--out", required=True, help="output PNG")
     p.set_defaults(func=cmd_cost_slice)
+
+    p = sub.add_parser("track", help="track a sequence (multiple-hypothesis tracker of Fig. 4)")
+    p.add_argument("seq", help="sequence folder (frames/ or video.*, camera.json, init.json)")
+    p.add_argument("--video", help="video file instead of SEQ's frames")
+    p.add_argument("--camera", help="camera.json instead of SEQ/camera.json")
+    p.add_argument("--init", help="init.json instead of SEQ/init.json")
+    p.add_argument("--out", required=True, help="result.json")
+    p.add_argument("--model", default="human", help="human | arm (follows the clicked arm) | arm_left | PATH")
+    p.add_argument("--method", default="mht", help="mht (default) | single (the optimiser alone)")
+    p.add_argument("--hypotheses", type=int, help="k (paper: 7 body, 3 arm)")
+    p.add_argument("--directions", type=int, help="ns (paper: 3 body, 1 arm)")
+    p.add_argument("--factor", type=int, help="pf (paper: 1)")
+    p.add_argument("--iterations", type=int, default=6, help="optimiser iterations per frame")
+    p.add_argument("--velocity", type=float, default=0.8,
+                   help="damped constant-velocity prediction (0: none, as in the paper)")
+    p.add_argument("--frames", help="A:B, frames to track (default all)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--overlay", help="write the best hypothesis over each frame to this video (.mp4 or .avi)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_track)
+
+    p = sub.add_parser("evaluate", help="errors of a result.json against SEQ/gt.json")
+    p.add_argument("result")
+    p.add_argument("gt")
+    p.add_argument("--plot", help="PNG of the error over time")
+    p.add_argument("--per-frame", action="store_true", help="include per-frame errors in the JSON")
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("experiment", help="the paper's §6 experiments: render, track, evaluate")
+    p.add_argument("which", choices=["arm", "body"])
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--frames", type=int, help="sequence length (default 40 body, 60 arm)")
+    p.add_argument("--methods", default="mht,single")
+    p.add_argument("--background", help="background image (default ../shared/data's coffee photo, else clutter)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_experiment)
     return ap
 
 

@@ -108,11 +108,16 @@ def fit_joints_3d(model: BodyModel, target: torch.Tensor, joint_names: Sequence[
 def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_names: Sequence[str] | None = None,
                   x0: torch.Tensor | None = None, free=("x_a",), mirror: bool = True, weights=None,
                   robust: str = "gaussian", sigma: float = 2.0, prior_weight: float = 1.0,
-                  options: OptimOptions | None = None) -> OptimResult:
+                  options: OptimOptions | None = None, pose_prior: float | None = None,
+                  headings: int = 4, all_starts: bool = False) -> OptimResult:
     """Fit x so that the model's joints project onto 2D targets (pixels) through ``camera``.
 
     Arguments as ``fit_joints_3d``, with ``target`` (B, J, 2) or (J, 2) pixels and sigma in
     pixels. Monocular: depth along each limb is ambiguous; the start ``x0`` picks the branch.
+    Without ``x0`` the fit starts from the default pose placed by the clicks, facing ``headings``
+    directions, and keeps the best (``all_starts``: returns all of them, heading-major,
+    (headings·B, D)). ``pose_prior`` σ (radians): a weak pull of the joint angles towards the
+    rest pose, which picks the natural one among poses the clicks cannot tell apart.
     """
     idx = _joint_index(model, joint_names)
     cam = camera.to(dtype=model.dtype, device=model.device)
@@ -130,7 +135,7 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
     yaw_starts = 1
     if x0 is None:
         x0 = initial_root_2d(model, cam, tgt, valid, idx)
-        yaw_starts = 4
+        yaw_starts = headings
     x0 = torch.atleast_2d(torch.as_tensor(x0, dtype=model.dtype, device=model.device)).expand(B, -1).clone()
 
     def make(wts, reps=1):
@@ -145,14 +150,16 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
         return jac
 
     if yaw_starts == 1:
-        return _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight, options)
+        return _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight, options, pose_prior)
     # the body may face the camera or not: start from four headings, keep the best fit
     L = model.layout
     xs = x0.repeat(yaw_starts, 1)
     for k in range(yaw_starts):
         xs[k * B:(k + 1) * B, L.index("root_yaw")] = k * 2 * math.pi / yaw_starts
     res = _staged(model, idx, lambda w, reps=1: make(w, reps * yaw_starts), wv.repeat(yaw_starts, 1, 1), xs, free,
-                  mirror, robust, sigma, prior_weight, options)
+                  mirror, robust, sigma, prior_weight, options, pose_prior)
+    if all_starts:
+        return res
     best = res.cost.view(yaw_starts, B).argmin(0) * B + torch.arange(B, device=res.cost.device)
     return OptimResult(res.x[best], res.cost[best], res.g[best], res.H[best], res.iterations[best], res.status[best],
                        res.lam[best], res.free)
@@ -194,7 +201,8 @@ LIMB_STARTS = {"shoulder": [(0.0, 0.2), (2.6, 0.0), (0.0, 2.6), (1.4, 0.0)],   #
                "hip": [(0.0, 0.0), (1.4, 0.0), (-0.4, 0.0), (0.7, 0.6)]}
 
 
-def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight, options) -> OptimResult:
+def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight, options,
+            pose_prior: float | None = None) -> OptimResult:
     """Three stages: (1) the root and spine on the trunk joints, so the limbs do not twist to make
     up for a wrongly turned body; (2) the limbs, from several starting configurations of each
     shoulder and hip (batched), since a 3-DOF Euler joint started hanging down cannot always reach
@@ -208,7 +216,7 @@ def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight,
     stage1 = free & (L.mask("root") | torch.tensor([n.startswith(("spine_", "neck_")) for n in L.names]))
     if stage1.any() and (trunk > 0).sum() >= 3:
         j1 = make(wv * trunk[None, :, None])
-        x0 = _fit(model, j1, x0, stage1, mirror, robust, sigma, prior_weight, options).x
+        x0 = _fit(model, j1, x0, stage1, mirror, robust, sigma, prior_weight, options, pose_prior).x
     limbs = [(side, joint, part) for side in "lr" for joint, part in (("shoulder", ("elbow", "wrist")),
                                                                        ("hip", ("knee", "ankle")))
              if f"{side}_{joint}_flex" in L._index and free[L.index(f"{side}_{joint}_flex")]
@@ -225,7 +233,7 @@ def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight,
         starts = L.clamp(starts)
         jS = make(wv.repeat(S, 1, 1), S)
         limbs_only = free & ~stage1 if stage1.any() else free               # the trunk stays as stage 1 put it
-        xs = _fit(model, jS, starts, limbs_only, mirror, robust, sigma, prior_weight, options).x.view(S, B, -1)
+        xs = _fit(model, jS, starts, limbs_only, mirror, robust, sigma, prior_weight, options, pose_prior).x.view(S, B, -1)
         r = jS(xs.reshape(S * B, -1))[0].view(S, B, len(idx), -1).pow(2).sum(-1)   # (S, B, J) residual²
         best = r.sum(-1).argmin(0)                                          # (B,)
         x0 = xs[best, torch.arange(B)].clone()
@@ -238,10 +246,11 @@ def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight,
             k = r[:, :, js].sum(-1).argmin(0)                              # this limb's best start
             x0[:, cols] = xs[k, torch.arange(B)][:, cols]
     j2 = make(wv)
-    return _fit(model, j2, x0, free, mirror, robust, sigma, prior_weight, options)
+    return _fit(model, j2, x0, free, mirror, robust, sigma, prior_weight, options, pose_prior)
 
 
-def _fit(model, jacobian, x0, free, mirror, robust, sigma, prior_weight, options) -> OptimResult:
+def _fit(model, jacobian, x0, free, mirror, robust, sigma, prior_weight, options,
+         pose_prior: float | None = None) -> OptimResult:
     L = model.layout
     free = free_mask(model, free)
     ties = mirror_ties(model, free) if mirror else torch.zeros(0, 2, dtype=torch.long)
@@ -252,10 +261,20 @@ def _fit(model, jacobian, x0, free, mirror, robust, sigma, prior_weight, options
     upright = torch.zeros(L.dim, dtype=x0.dtype, device=x0.device)    # weak: resolves pelvis pitch vs spine
     for n in ("root_pitch", "root_roll"):                               # and hips, which joints cannot see
         upright[L.index(n)] = 1.0 / 5.0 ** 2
+    centre = torch.zeros(L.dim, dtype=x0.dtype, device=x0.device)
+    if pose_prior:
+        upright = upright + L.mask("joint").to(upright) / pose_prior ** 2
+        # with it, a weak pull of the proportions to their defaults (σ = 5 %): the clicks cannot tell
+        # narrower shoulders from a turned body
+        xi = L.mask("x_i").to(upright)
+        d0 = L.default.to(upright)
+        upright = upright + xi / (0.05 * d0.abs().clamp_min(0.02)) ** 2
+        centre = centre + xi * d0
 
     def prior(x):
         f, g, h = L.prior_box(x, prior_weight)
-        return f + 0.5 * (upright * x * x).sum(-1), g + upright * x, h + upright
+        d = x - centre
+        return f + 0.5 * (upright * d * d).sum(-1), g + upright * d, h + upright
 
     prob = LeastSquares(lambda x: jacobian(x)[0], jacobian, robust=robust, sigma=sigma, prior=prior, ties=ties)
     opt = options or OptimOptions(max_iter=100, gtol=1e-10)

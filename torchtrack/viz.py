@@ -118,3 +118,44 @@ def feature_images(features, frame: np.ndarray) -> dict:
         out["outlier"] = label(heat(features.outlier, 0, 1), "flow outliers")
     out["motion_boundary"] = label(heat(features.motion_boundary, 0, 1), "motion boundaries")
     return out
+
+
+BONES = [("pelvis", "thorax"), ("thorax", "head"), ("thorax", "l_shoulder"), ("l_shoulder", "l_elbow"),
+         ("l_elbow", "l_wrist"), ("thorax", "r_shoulder"), ("r_shoulder", "r_elbow"), ("r_elbow", "r_wrist"),
+         ("pelvis", "l_hip"), ("l_hip", "l_knee"), ("l_knee", "l_ankle"), ("pelvis", "r_hip"), ("r_hip", "r_knee"),
+         ("r_knee", "r_ankle")]
+
+
+def draw_overlay(image: np.ndarray, model, camera, x: torch.Tensor, text: str | None = None,
+                 alpha: float = 0.45) -> np.ndarray:
+    """The model at x (D,) drawn over a BGR frame: translucent parts (z-buffered) and the skeleton."""
+    from .raster import rasterize
+    x = x.reshape(1, -1).to(model.dtype)
+    v, n, faces, vpart, _ = model.mesh(x)
+    cam = camera.to(dtype=model.dtype)
+    uv, z = cam.project(v[0])
+    tri = v[0][faces]
+    fn = torch.linalg.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    f = faces[(fn * (cam.center - tri.mean(1))).sum(-1) > 0]
+    r = rasterize(uv.float(), z.float(), f, cam.width, cam.height)
+    out = image.copy().astype(np.float32)
+    mask = r.mask.numpy()
+    part = vpart[f[r.face.clamp_min(0)][..., 0]].numpy()
+    palette = np.array([COLORS[i % len(COLORS)] for i in range(model.n_parts)], np.float32)
+    col = palette[part]
+    shade = (r.interpolate(f, n[0].float())[..., 2].abs().numpy() * 0.5 + 0.5)[..., None]
+    out[mask] = (1 - alpha) * out[mask] + alpha * (col[mask] * shade[mask])
+    out = np.clip(out, 0, 255).astype(np.uint8)
+    j = model.joints(x)[0]
+    ju, _ = cam.project(j)
+    pts = {nme: tuple(int(round(c)) for c in p) for nme, p in zip(model.joint_names, ju.tolist())}
+    for a, b in BONES:
+        if a in pts and b in pts:
+            cv2.line(out, pts[a], pts[b], (255, 255, 255), 2, cv2.LINE_AA)
+    if model.name.startswith("arm"):                                  # shoulder → elbow → wrist
+        names = list(pts)
+        for a, b in zip(names[:-1], names[1:]):
+            cv2.line(out, pts[a], pts[b], (255, 255, 255), 2, cv2.LINE_AA)
+    for p in pts.values():
+        cv2.circle(out, p, 3, (0, 255, 255), -1, cv2.LINE_AA)
+    return label(out, text) if text else out

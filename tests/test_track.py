@@ -1,0 +1,170 @@
+"""The multiple-hypothesis tracker's parts, the initialisation, `track` and `evaluate`."""
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from torchtrack import BodyModel, Camera
+from torchtrack.data.sequence import GroundTruth, Init
+from torchtrack.eval.metrics import evaluate, procrustes_align
+from torchtrack.track import depth_flips, initialize, prune, uncertain_directions
+
+D = math.pi / 180
+
+
+def test_generalised_eigendirections_match_scipy():
+    sl = pytest.importorskip("scipy.linalg")
+    g = torch.Generator().manual_seed(0)
+    A = torch.randn(3, 6, 6, generator=g, dtype=torch.float64)
+    H = A @ A.transpose(1, 2) + 0.1 * torch.eye(6, dtype=torch.float64)
+    w = torch.rand(6, generator=g, dtype=torch.float64) + 0.5
+    lam, V = uncertain_directions(H, w, 2)
+    for b in range(3):
+        ev, evec = sl.eigh(H[b].numpy(), np.diag(w.numpy()))
+        assert np.allclose(lam[b].numpy(), ev[:2])
+        for j in range(2):                                            # H v = λ W v, vᵀ W v = 1
+            v = V[b, j]
+            assert torch.allclose(H[b] @ v, lam[b, j] * w * v, atol=1e-9)
+            assert abs(float((v * w * v).sum()) - 1) < 1e-9
+
+
+def test_prune_keeps_best_and_skips_duplicates():
+    x = torch.tensor([[0.0, 0], [0.01, 0], [1.0, 0], [2.0, 0], [2.001, 0]])
+    c = torch.tensor([0.1, 0.05, 0.3, 0.2, 0.25])
+    keep = prune(x, c, 3, torch.ones(2), 0.5)
+    assert keep.tolist() == [1, 3, 2]                                # 0 and 4 are near-duplicates
+    assert prune(x, c, 10, torch.ones(2), 0.5).numel() == 3
+
+
+def test_depth_flips_keep_the_image():
+    m = BodyModel("human", dtype=torch.float64)
+    cam = Camera.default(640, 480, dtype=torch.float64)
+    L = m.layout
+    x = L.vector({"r_shoulder_flex": 50 * D, "r_elbow_flex": 60 * D, "l_hip_flex": 40 * D, "l_knee_flex": 50 * D,
+                  "root_tz": 4.0}, batch=1, dtype=torch.float64)
+    flips = depth_flips(m, cam, x, m.joint_names)
+    assert len(flips) >= 4
+    uv, _ = cam.project(m.joints(x))
+    j = m.joints(x)[0]
+    for f in flips:
+        fu, _ = cam.project(f[None])
+        moved = (f - j).norm(dim=-1) > 0.02
+        same = (fu[0] - uv[0]).norm(dim=-1) < 1e-6
+        assert (moved & same).any()                                    # the flipped joint: same image, other depth
+        parent_kept = [(a, b) for a, b in zip(range(15), range(15)) if not moved[a]]
+        assert len(parent_kept) >= 12                                  # one bone's child and what hangs on it
+
+
+@pytest.fixture(scope="module")
+def body_seq(tmp_path_factory):
+    from torchtrack.data.experiments import make_sequence
+    out = tmp_path_factory.mktemp("exp") / "body"
+    make_sequence("body", out, frames=6, seed=0)
+    return out
+
+
+def test_initialisation_from_noisy_clicks(body_seq):
+    from torchtrack.data.sequence import Sequence, load_init
+    from torchtrack.image import compute_features
+    seq = Sequence(body_seq)
+    m = BodyModel("human")
+    ini = load_init(body_seq / "init.json", m.joint_names, seq.camera)
+    gt = seq.gt()
+    clicks = np.array([ini.joints2d[n] for n in gt.joints])
+    assert 0.5 < np.abs(clicks - gt.joints2d[0]).max() <= 2.0 + 1e-6          # ±2 px noise
+    pool, info = initialize(m, seq.camera, compute_features(seq.frame(0)), ini, k=7)
+    assert 1 <= len(pool) <= 7
+    uv, _ = seq.camera.project(m.joints(pool[:1]))
+    err = np.linalg.norm(uv[0].double().numpy() - gt.joints2d[0], axis=-1)
+    assert err.mean() < 3.0                                           # the rendered pose's 2D joints
+    truth = torch.tensor(json.loads((body_seq / "poses.json").read_text())["poses"][0])
+    L = m.layout
+    for n in ("l_upper_arm_length", "l_forearm_length", "l_thigh_length", "l_shin_length"):
+        i = L.index(n)
+        assert abs(float(pool[0, i]) / float(truth[i]) - 1) < 0.05, n  # limb lengths within 5 % (see README)
+
+
+def test_track_and_evaluate_cli(body_seq, tmp_path):
+    out = tmp_path / "result.json"
+    ov = tmp_path / "overlay.avi"
+    r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(body_seq), "--out", str(out), "--frames", "0:4",
+                        "--overlay", str(ov), "--quiet", "--iterations", "3"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    T = 4
+    assert res["joints"][:3] == ["pelvis", "thorax", "head"] and len(res["joints3d"]) == T
+    assert np.array(res["joints3d"]).shape == (T, 15, 3) and np.array(res["joints2d"]).shape == (T, 15, 2)
+    assert len(res["parameters"]["values"]) == T and len(res["parameters"]["names"]) == len(res["parameters"]["values"][0])
+    assert len(res["hypotheses"]) == T and len(res["hypotheses"][1]["cost"]) == 7
+    assert res["settings"]["method"] == "mht" and len(res["time_per_frame"]) == T
+    assert ov.is_file() and ov.stat().st_size > 1000
+    r = subprocess.run([sys.executable, "-m", "torchtrack", "evaluate", str(out), str(body_seq / "gt.json"),
+                        "--plot", str(tmp_path / "err.png")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    ev = json.loads(r.stdout)
+    for k in ("mpjpe_mm", "pa_mpjpe_mm", "error_2d_px", "frames_under_10px", "per_joint"):
+        assert k in ev
+    assert ev["error_2d_px"] < 10 and (tmp_path / "err.png").is_file()
+
+
+def test_evaluate_metrics_on_known_errors():
+    g = np.random.default_rng(0)
+    G3 = g.normal(size=(5, 4, 3)) + [0, 0, 4]
+    names = ["pelvis", "l_hip", "r_hip", "thorax"]
+    G2 = G3[..., :2] / G3[..., 2:] * 500 + 320
+    gt = GroundTruth(25.0, names, G3, G2)
+    res = {"joints": names, "joints3d": G3.tolist(), "joints2d": G2.tolist()}
+    ev = evaluate(res, gt)
+    assert ev["mpjpe_mm"] == 0 and ev["pa_mpjpe_mm"] < 1e-6 and ev["error_2d_px"] == 0
+    shifted = G3 + [0.1, 0, 0]                                         # a translation: root-relative error 0
+    R = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]])
+    rotated = (G3 - G3.mean(1, keepdims=True)) @ R.T * 1.3 + 2.0       # similarity: PA error 0
+    ev = evaluate({"joints": names, "joints3d": shifted.tolist(), "joints2d": (G2 + 3).tolist()}, gt)
+    assert ev["mpjpe_mm"] < 1e-9 and abs(ev["error_2d_px"] - 3 * math.sqrt(2)) < 1e-3 and ev["frames_under_10px"] == 1
+    ev = evaluate({"joints": names, "joints3d": rotated.tolist(), "joints2d": G2.tolist()}, gt)
+    assert ev["pa_mpjpe_mm"] < 1e-6 and ev["mpjpe_mm"] > 100
+    assert np.allclose(procrustes_align(rotated[0], G3[0]), G3[0])
+
+
+@pytest.mark.parametrize("mutate,match", [
+    (lambda d: d["init"].update({"joints2d": {"pelvis": [10, 10], "nose": [20, 20], "thorax": [30, 30]}}),
+     "unknown joint name 'nose'"),
+    (lambda d: d["init"]["joints2d"].update({"pelvis": [900.0, 10.0]}), "outside the 640x480 image"),
+    (lambda d: d["camera"].update({"width": 320}), "but the camera says 320x480"),
+])
+def test_track_bad_inputs(body_seq, tmp_path, mutate, match):
+    import shutil
+    seq = tmp_path / "seq"
+    shutil.copytree(body_seq, seq)
+    d = {"init": json.loads((seq / "init.json").read_text()), "camera": json.loads((seq / "camera.json").read_text())}
+    mutate(d)
+    (seq / "init.json").write_text(json.dumps(d["init"]))
+    (seq / "camera.json").write_text(json.dumps(d["camera"]))
+    out = tmp_path / "r.json"
+    r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(seq), "--out", str(out), "--quiet"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and match in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not out.exists()
+
+
+def test_track_missing_frames_and_empty_video(tmp_path, body_seq):
+    seq = tmp_path / "seq"
+    seq.mkdir()
+    (seq / "camera.json").write_text((body_seq / "camera.json").read_text())
+    (seq / "init.json").write_text((body_seq / "init.json").read_text())
+    for setup, match in ((lambda: None, "no frames"), (lambda: (seq / "video.avi").write_bytes(b""), "empty or unreadable")):
+        setup()
+        r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(seq), "--out", str(tmp_path / "r.json"),
+                            "--quiet"], capture_output=True, text=True)
+        assert r.returncode == 2 and match in r.stderr and "Traceback" not in r.stderr
+    r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(body_seq), "--out", str(tmp_path / "r.json"),
+                        "--model", "arm", "--init", str(tmp_path / "arm_init.json")], capture_output=True, text=True)
+    assert r.returncode == 2 and "init file not found" in r.stderr
+    (tmp_path / "arm_init.json").write_text(json.dumps({"frame": 0, "joints2d": {"pelvis": [300, 300]}}))
+    r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(body_seq), "--out", str(tmp_path / "r.json"),
+                        "--model", "arm", "--init", str(tmp_path / "arm_init.json")], capture_output=True, text=True)
+    assert r.returncode == 2 and "needs clicks of a shoulder, an elbow and a wrist" in r.stderr

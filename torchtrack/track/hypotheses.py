@@ -1,0 +1,141 @@
+"""The multiple-hypothesis tracker of Figure 4, batched over the hypothesis pool (§4.2).
+
+Per frame, for the pool of k hypotheses (all tensors (k, ...), no Python loop over hypotheses):
+
+1. ``RobustContinuousOptimize``: every hypothesis is optimised by the bounded robust optimiser
+   on this frame's full cost (edges, flow from the previous frame, eq. 5 terms, prior).
+2. ``GeneralizedEigenDecomposition``: each Hessian H_i (of the total cost, over the tracked
+   columns) against the metric W: ``H v = λ W v`` by ``torch.linalg.eigh`` of W^-½ H W^-½.
+3. For the ``ns`` most uncertain directions (smallest λ_j), σ_j = 1/√λ_j (capped at
+   ``max_sigma`` metric units), samples h_i + p σ_j v_j for p = ±1..±pf, projected into the
+   bounds, plus h_i itself.
+4. ``EvaluateCost``: all samples scored at once with the edge-only cost.
+5. ``Prune``: the k best, greedily, skipping any sample within ``min_separation`` (metric units)
+   of one already kept, so the pool does not fill with near-duplicates.
+
+The frame's estimate is the best optimised hypothesis. Beyond the paper (which has no motion
+model), the pool is moved by a damped constant-velocity prediction of the estimate before it is
+optimised (``velocity``; 0 turns it off). Paper defaults: arm k = 3 from the
+smallest direction (ns = 1, pf = 1); body k = 7 from the last 3 directions with 2 hypotheses
+each (ns = 3, pf = 1).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+
+from ..cost import CostConfig, Objective
+from ..optim import BodyProblem, OptimOptions, minimize
+
+
+@dataclass
+class MHTConfig:
+    """Settings of the multiple-hypothesis tracker (Fig. 4)."""
+
+    hypotheses: int = 7          # k
+    directions: int = 3          # ns
+    factor: int = 1              # pf
+    iterations: int = 6          # optimiser iterations per hypothesis per frame
+    max_sigma: float = 3.0       # cap on σ_j (metric units: 3 ≈ 0.3 rad, 15 cm of root)
+    min_separation: float = 0.5  # metric distance below which two samples are duplicates
+    sample: bool = True          # False: the single-hypothesis tracker (optimiser only)
+    velocity: float = 0.8        # damped constant-velocity prediction of the pool (0: none, as the paper)
+
+
+@dataclass
+class FrameResult:
+    """What one frame produced: the optimised pool, its costs and σ's, and the next pool."""
+
+    x: torch.Tensor              # (k, D) optimised hypotheses
+    cost: torch.Tensor           # (k,) their full cost
+    sigmas: torch.Tensor         # (k, ns) σ_j of the directions sampled
+    best: int                    # index of the estimate in x
+    next_pool: torch.Tensor      # (k', D)
+    next_cost: torch.Tensor      # (k',) edge-only scores of the kept samples
+    extra: dict = field(default_factory=dict)
+
+
+def uncertain_directions(H: torch.Tensor, metric: torch.Tensor, ns: int):
+    """Generalised eigen-decomposition ``H v = λ W v`` with diagonal W (Fig. 4).
+
+    Args:
+        H: (B, F, F) symmetric PSD Hessians. metric: (F,) the diagonal of W. ns: directions wanted.
+
+    Returns:
+        λ (B, ns) ascending (most uncertain first) and v (B, ns, F), W-orthonormal directions.
+    """
+    s = metric.rsqrt()
+    Hn = H * s[None, :, None] * s[None, None, :]
+    Hn = 0.5 * (Hn + Hn.transpose(1, 2))
+    lam, U = torch.linalg.eigh(Hn)                                   # ascending
+    ns = min(ns, H.shape[-1])
+    return lam[:, :ns], (U[:, :, :ns] * s[None, :, None]).transpose(1, 2)
+
+
+def prune(x: torch.Tensor, cost: torch.Tensor, k: int, metric: torch.Tensor, min_separation: float):
+    """The k lowest-cost rows of x (S, D), skipping rows closer than ``min_separation`` in the
+    metric to a row already kept. Returns the kept indices (≤ k), in cost order."""
+    order = torch.argsort(torch.where(torch.isfinite(cost), cost, torch.full_like(cost, float("inf"))))
+    xs = x[order]
+    d2 = ((xs.unsqueeze(1) - xs.unsqueeze(0)) ** 2 * metric).sum(-1)          # (S, S)
+    close = d2 < min_separation ** 2
+    keep = torch.zeros(len(order), dtype=torch.bool, device=x.device)
+    blocked = torch.zeros_like(keep)
+    # a greedy pass over at most S candidates (S = k (1 + 2 ns pf), a few dozen): the loop is over
+    # pruning decisions, not over hypotheses' computations
+    for i in range(len(order)):
+        if int(keep.sum()) >= k:
+            break
+        if not bool(blocked[i]):
+            keep[i] = True
+            blocked |= close[i]
+    return order[keep]
+
+
+class MultipleHypothesisTracker:
+    """Track a body through frames with the algorithm of Fig. 4.
+
+    Args:
+        model, camera: body model and camera.
+        config: ``MHTConfig``; cost: ``CostConfig``.
+        free: (D,) bool, the columns tracked (default x_a).
+    """
+
+    def __init__(self, model, camera, config: MHTConfig | None = None, cost: CostConfig | None = None,
+                 free: torch.Tensor | None = None):
+        self.model, self.camera = model, camera.to(dtype=model.dtype, device=model.device)
+        self.cfg = config or MHTConfig()
+        self.cost_cfg = cost or CostConfig()
+        L = model.layout
+        self.free = (L.mask("x_a") if free is None else free).to(torch.bool)
+        kw = dict(dtype=model.dtype, device=model.device)
+        self.lower, self.upper = L.lower.to(**kw), L.upper.to(**kw)
+        self.metric = L.metric(**kw)
+        self.wf = self.metric[self.free.to(model.device)]
+
+    def step(self, pool: torch.Tensor, features, prev_pool: torch.Tensor | None = None) -> FrameResult:
+        """One frame: optimise ``pool`` (k, D) on ``features``, sample, score, prune."""
+        cfg, m = self.cfg, self.model
+        obj = Objective(m, self.camera, features, self.cost_cfg, x_prev=prev_pool)
+        res = minimize(BodyProblem(obj), pool, self.lower, self.upper, self.metric, self.free,
+                       OptimOptions(max_iter=cfg.iterations))
+        x, cost = res.x, res.cost
+        best = int(torch.argmin(cost))
+        ns = cfg.directions if cfg.sample else 0
+        sig = x.new_zeros(x.shape[0], max(ns, 0))
+        if not cfg.sample or ns == 0:
+            return FrameResult(x, cost, sig, best, x[best:best + 1].clone() if not cfg.sample else x, cost[[best]])
+        n_nodes = m.n_nodes
+        lam, V = uncertain_directions(res.H * n_nodes, self.wf, ns)        # Hessian of the total cost
+        sig = lam.clamp_min(1e-12).rsqrt().clamp(max=cfg.max_sigma)      # (k, ns)
+        p = torch.cat([torch.arange(-cfg.factor, 0), torch.arange(1, cfg.factor + 1)]).to(x)   # (2 pf,)
+        steps = (p.view(1, 1, -1, 1) * sig.unsqueeze(-1).unsqueeze(-1) * V.unsqueeze(2))      # (k, ns, 2pf, F)
+        samples = x.unsqueeze(1).unsqueeze(1).expand(-1, steps.shape[1], steps.shape[2], -1).clone()
+        fr = self.free.to(x.device)
+        samples[..., fr] = samples[..., fr] + steps
+        samples = torch.cat([x, samples.reshape(-1, x.shape[1])])          # the optima first
+        samples = torch.maximum(torch.minimum(samples, self.upper), self.lower)
+        scores = obj.edge_cost(samples)
+        keep = prune(samples, scores, cfg.hypotheses, self.metric, cfg.min_separation)
+        return FrameResult(x, cost, sig, best, samples[keep], scores[keep], {"samples": samples.shape[0]})

@@ -1,0 +1,192 @@
+"""Initialisation from 2D joint clicks on the first frame (§5), and the initial hypothesis pool.
+
+Three stages, each on the bounded optimiser (§4.1):
+
+1. x_a and x_i from the clicks (reprojection error), within the bounds and the prior intervals,
+   left and right proportions mirrored (``torchtrack.ik.fit_joints_2d``).
+2. The limbs' cross-section sizes (a1, a2 of every part: the "remaining volumetric sizes" of x_d)
+   from the image contours, the rest held (``BodyProblem`` on the first frame's edges plus the
+   clicks).
+3. Everything (x_a, x_i and those sizes) refined together on the same cost.
+
+Monocular depth ambiguity: each clicked limb (upper and lower bone) may point towards or away
+from the camera with the same image. Every single-bone depth flip of the stage-1 pose is refitted
+(3D IK onto the flipped joints, then the 2D clicks), scored, and the plausible ones (reprojection
+within ``flip_tolerance`` px) seed the pool with the best of stage 3; the pool is filled up to k
+with samples along the uncertain directions of the best hypothesis's covariance.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from ..cost import CostConfig, Objective
+from ..errors import InputError
+from ..ik import _joint_index, fit_joints_2d, fit_joints_3d
+from ..optim import BodyProblem, LeastSquares, OptimOptions, minimize
+from .hypotheses import prune, uncertain_directions
+
+LIMBS = [("shoulder", "elbow", "wrist"), ("hip", "knee", "ankle")]
+
+
+@dataclass
+class InitConfig:
+    click_sigma: float = 3.0        # px, the clicks' error distribution in stages 2–3
+    stage_iterations: int = 6
+    flip_tolerance: float = 6.0     # px: a flip whose refit reprojects worse is implausible
+    fit_shape: bool = True          # stages 2–3
+
+
+class SumProblem:
+    """The sum of two problems (e.g. the image cost and the click reprojection)."""
+
+    def __init__(self, a, b):
+        self.a, self.b = a, b
+
+    def cost(self, x):
+        return self.a.cost(x) + self.b.cost(x)
+
+    def linearize(self, x, free):
+        fa, ga, Ha = self.a.linearize(x, free)
+        fb, gb, Hb = self.b.linearize(x, free)
+        return fa + fb, ga + gb, Ha + Hb
+
+
+def click_targets(model, init, camera):
+    """(names, (1, J, 2) targets) from an ``Init``; unknown names raise ``InputError``."""
+    names = [n for n in init.joints2d]
+    for n in names:
+        if n not in model.joint_names:
+            raise InputError(f"joint '{n}' is not one of the {model.name} model's joints "
+                             f"({', '.join(model.joint_names)})", None, f"joints2d.{n}")
+    t = torch.tensor([init.joints2d[n] for n in names], dtype=model.dtype, device=model.device)
+    return names, t.unsqueeze(0)
+
+
+def _click_problem(model, camera, names, target, sigma):
+    idx = _joint_index(model, names)
+    from ..ik import _joint_jacobian
+    cam = camera.to(dtype=model.dtype, device=model.device)
+
+    def jac(x):
+        j, J = _joint_jacobian(model, x, idx)
+        uv, _ = cam.project(j)
+        A = cam.project_jacobian(j)
+        r = ((uv - target) / sigma).reshape(x.shape[0], -1)
+        return r, ((A @ J) / sigma).reshape(x.shape[0], -1, model.dim)
+
+    return LeastSquares(lambda x: jac(x)[0], jac)
+
+
+def depth_flips(model, camera, x: torch.Tensor, names) -> torch.Tensor:
+    """3D joint sets of x (1, D) with one clicked bone's child reflected in depth: for a bone P→C
+    of length l, the other point on C's viewing ray at distance l from P. Returns (F, J, 3)."""
+    j = model.joints(x)[0]                                          # (J_all, 3) world
+    cam = camera.to(dtype=model.dtype, device=model.device)
+    c = cam.center.to(j)
+    out = []
+    for side in "lr":
+        for chain in LIMBS:
+            for a, b in zip(chain[:-1], chain[1:]):
+                pa, pb = f"{side}_{a}", f"{side}_{b}"
+                if pa not in names or pb not in names or pa not in model.joint_names or pb not in model.joint_names:
+                    continue
+                ia, ib = model.joint_names.index(pa), model.joint_names.index(pb)
+                P, C = j[ia], j[ib]
+                d = (C - c) / (C - c).norm()
+                # |c + s d − P| = l: s² − 2 s d·(P − c) + |P − c|² − l² = 0; C is one root
+                l2 = ((C - P) ** 2).sum()
+                bq = d @ (P - c)
+                disc = bq * bq - ((P - c) ** 2).sum() + l2
+                if disc <= 0:
+                    continue
+                s_c = (C - c).norm()
+                roots = torch.stack([bq - disc.sqrt(), bq + disc.sqrt()])
+                s_other = roots[torch.argmax((roots - s_c).abs())]
+                C2 = c + s_other * d
+                if (C2 - C).norm() < 0.02:
+                    continue
+                jj = j.clone()
+                jj[ib] = C2
+                # the rest of the chain moves rigidly with the flipped child
+                below = chain[chain.index(b) + 1:]
+                for q in below:
+                    n = f"{side}_{q}"
+                    if n in model.joint_names:
+                        iq = model.joint_names.index(n)
+                        jj[iq] = j[iq] + (C2 - C)
+                out.append(jj)
+    return torch.stack(out) if out else j.new_zeros(0, *j.shape)
+
+
+def initialize(model, camera, features, init, k: int = 7, config: InitConfig | None = None,
+               cost: CostConfig | None = None):
+    """The initial pool (≤ k, D) from 2D clicks, and diagnostics.
+
+    Args:
+        model, camera: the body model and camera. features: the first frame's ``FrameFeatures``.
+        init: ``torchtrack.data.sequence.Init`` (clicked joints, any subset of the model's).
+        k: pool size.
+
+    Returns:
+        pool (k', D) sorted by cost (the first is the initial estimate), and a dict of the stage
+        results (reprojection errors, number of flips kept).
+    """
+    cfg = config or InitConfig()
+    L = model.layout
+    names, target = click_targets(model, init, camera)
+    idx = _joint_index(model, names)
+    cam = camera.to(dtype=model.dtype, device=model.device)
+    # stage 1: pose and proportions from the clicks, from four headings (all kept: the clicks
+    # rarely tell them apart, the image will)
+    s1 = fit_joints_2d(model, cam, target, names, free=("x_a", "x_i"), mirror=True, all_starts=True, pose_prior=1.0)
+    r1 = (cam.project(model.joints(s1.x)[:, idx])[0] - target).norm(dim=-1).mean(1)
+    best1 = int(torch.argmin(r1))
+    x1 = s1.x[best1:best1 + 1]
+    # depth flips of each clicked bone of the best stage-1 fit, refitted
+    flips = depth_flips(model, cam, x1, names)
+    cands = [s1.x]
+    if len(flips):
+        f3 = fit_joints_3d(model, flips, x0=x1.expand(len(flips), -1), free=("x_a",), mirror=False)
+        f2 = fit_joints_2d(model, cam, target.expand(len(flips), -1, -1), names, x0=f3.x, free=("x_a",), pose_prior=1.0)
+        cands.append(f2.x)
+    X = torch.cat(cands)
+    reproj = (cam.project(model.joints(X)[:, idx])[0] - target).norm(dim=-1).mean(1)
+    X = X[reproj <= max(cfg.flip_tolerance, float(reproj.min()) + 1.0)]
+    clicks = _click_problem(model, cam, names, target, cfg.click_sigma)
+    obj = Objective(model, cam, features, cost or CostConfig())
+    prob = SumProblem(BodyProblem(obj, edge_only=True), clicks)
+    kw = dict(dtype=model.dtype, device=model.device)
+    lo, hi, W = L.lower.to(**kw), L.upper.to(**kw), L.metric(**kw)
+    sizes = torch.tensor([n.endswith((".a1", ".a2")) for n in L.names])
+    opts = OptimOptions(max_iter=cfg.stage_iterations)
+    if cfg.fit_shape:
+        X = minimize(prob, X, lo, hi, W, sizes, opts).x                        # stage 2
+        free3 = L.mask("x_a", "x_i") | sizes
+        r3 = minimize(prob, X, lo, hi, W, free3, opts)                          # stage 3
+    else:
+        free3 = L.mask("x_a")
+        r3 = minimize(prob, X, lo, hi, W, free3, opts)
+    X, c = r3.x, r3.cost
+    keep = prune(X, c, k, W, 0.5)
+    pool, pc = X[keep], c[keep]
+    if len(pool) < k:                                                        # fill along uncertain directions
+        b = int(torch.argmin(c))
+        lam, V = uncertain_directions(r3.H[b:b + 1] * model.n_nodes, W[free3.to(W.device)], k)
+        sig = lam.clamp_min(1e-12).rsqrt().clamp(max=3.0)[0]
+        extra = []
+        for j in range(V.shape[1]):
+            for sgn in (-1.0, 1.0):
+                y = X[b].clone()
+                y[free3.to(y.device)] += sgn * sig[j] * V[0, j]
+                extra.append(y)
+        extra = L.clamp(torch.stack(extra))
+        ec = obj.edge_cost(extra) + clicks.cost(extra)
+        allx, allc = torch.cat([pool, extra]), torch.cat([pc, ec])
+        keep = prune(allx, allc, k, W, 0.5)
+        pool, pc = allx[keep], allc[keep]
+    err = (cam.project(model.joints(pool[:1])[:, idx])[0] - target).norm(dim=-1)
+    info = {"clicked": names, "flips_tried": int(len(flips)), "candidates": int(X.shape[0]),
+            "reprojection_px": float(err.mean()), "stage1_reprojection_px": float(r1[best1])}
+    return pool, info

@@ -1,0 +1,189 @@
+"""Tracking a sequence end to end: read frames, initialise from the clicks, run the tracker,
+write ``result.json`` (and an overlay video).
+
+``result.json``::
+
+    {"joints": [names], "joints3d": T x J x 3 (camera coordinates, m), "joints2d": T x J x 2 (px),
+     "frames": [frame indices], "model": name,
+     "parameters": {"names": [...], "values": T x D},           the per-frame estimate
+     "hypotheses": [{"cost": [k], "sigmas": [k x ns], "x": [k x D]}, ...]   every frame's pool
+     "time_per_frame": [seconds], "settings": {...}, "init": {...}}
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from ..cost import CostConfig
+from ..data.sequence import Sequence
+from ..errors import InputError
+from ..image import FeatureConfig, compute_features
+from ..model import BodyModel
+from ..progress import Progress
+from .hypotheses import MHTConfig, MultipleHypothesisTracker
+from .initialize import InitConfig, initialize
+
+METHODS = ("mht", "single")
+PAPER_DEFAULTS = {"arm": dict(hypotheses=3, directions=1, factor=1), "human": dict(hypotheses=7, directions=3, factor=1)}
+
+
+def choose_model(model: str, init) -> str:
+    """``arm`` follows the arm whose shoulder, elbow and wrist are clicked (``arm`` or ``arm_left``)."""
+    if model != "arm":
+        return model
+    sides = [s for s in "rl" if all(f"{s}_{j}" in init.joints2d for j in ("shoulder", "elbow", "wrist"))]
+    if not sides:
+        raise InputError("--model arm needs clicks of a shoulder, an elbow and a wrist of one side "
+                         f"(r_ or l_); init.json has {', '.join(init.joints2d)}", None, "joints2d")
+    return "arm" if sides[0] == "r" else "arm_left"
+
+
+def parse_frames(spec: str | None, n: int) -> range:
+    if not spec:
+        return range(n)
+    try:
+        a, b = (spec.split(":") + [""])[:2]
+        a = int(a) if a else 0
+        b = int(b) if b else n
+    except ValueError:
+        raise InputError(f"expected A:B, got '{spec}'", None, "--frames") from None
+    if not 0 <= a < b <= n:
+        raise InputError(f"range {a}:{b} is not within the {n} frames", None, "--frames")
+    return range(a, b)
+
+
+def track_sequence(seq_path, model: str = "human", method: str = "mht", hypotheses: int | None = None,
+                   directions: int | None = None, factor: int | None = None, frames: str | None = None,
+                   seed: int = 0, video=None, camera=None, init=None, overlay=None, iterations: int = 6,
+                   progress: bool = True, cost: CostConfig | None = None, velocity: float = 0.8) -> dict:
+    """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc)."""
+    if method not in METHODS:
+        raise InputError(f"unknown method '{method}' (known: {', '.join(METHODS)})", None, "--method")
+    torch.manual_seed(seed)
+    seq = Sequence(seq_path, video=video, camera=camera)
+    cam = seq.camera
+    seq.frame(0)                                   # frames must match the camera before clicks are read
+    from ..data.sequence import load_init
+    ini = load_init(Path(init) if init else seq.path / "init.json", None, cam)
+    name = choose_model(model, ini)
+    m = BodyModel(name)
+    ini = load_init(Path(init) if init else seq.path / "init.json", m.joint_names, cam)
+    if len(ini.joints2d) < 3:
+        raise InputError(f"at least 3 clicked joints are needed, got {len(ini.joints2d)}",
+                         Path(init) if init else seq.path / "init.json", "joints2d")
+    rng = parse_frames(frames, len(seq))
+    if ini.frame != rng.start:
+        raise InputError(f"the clicks are on frame {ini.frame} but tracking starts at frame {rng.start}",
+                         Path(init) if init else seq.path / "init.json", "frame")
+    kind = "arm" if name.startswith("arm") else "human"
+    d = PAPER_DEFAULTS[kind]
+    cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
+                    factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity)
+    if method == "single":
+        cfg.hypotheses = 1
+    # the arm's root (the shoulder's place and the torso's orientation) is fixed after the
+    # initialisation: the paper's 7-DOF arm; the body tracks all of x_a
+    free = m.layout.mask("joint") if kind == "arm" else m.layout.mask("x_a")
+    tracker = MultipleHypothesisTracker(m, cam, cfg, cost, free=free)
+    fcfg = FeatureConfig()
+    out = {"model": m.name, "joints": m.joint_names, "frames": [], "joints3d": [], "joints2d": [],
+           "parameters": {"names": m.layout.names, "values": []}, "hypotheses": [], "time_per_frame": [],
+           "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
+                        "factor": cfg.factor, "iterations": cfg.iterations, "velocity": cfg.velocity, "seed": seed,
+                        "frames": [rng.start, rng.stop], "robust": (cost or CostConfig()).robust}}
+    writer = None
+    prev_img, pool, prev_pool, last, velocity = None, None, None, None, None
+    camd = cam.to(dtype=m.dtype)
+    with Progress(len(rng), f"track ({method}, k={cfg.hypotheses})", enabled=progress) as bar:
+        for t, img in zip(rng, seq.frames(rng.start, rng.stop)):
+            t0 = time.perf_counter()
+            feats = compute_features(img, prev_img, fcfg)
+            if pool is None:
+                pool, info = initialize(m, cam, feats, ini, k=cfg.hypotheses)
+                out["init"] = info
+                prev_pool = None
+            if velocity is not None and cfg.velocity:
+                pool = m.layout.clamp(pool + cfg.velocity * velocity)         # constant-velocity prediction
+            r = tracker.step(pool, feats, prev_pool)
+            best = r.x[r.best]
+            velocity = None if last is None else best - last
+            last = best
+            j = m.joints(best[None])[0]
+            jc = camd.to_camera(j)
+            uv, _ = camd.project(j)
+            out["frames"].append(t)
+            out["joints3d"].append(jc.double().numpy().round(5).tolist())
+            out["joints2d"].append(uv.double().numpy().round(3).tolist())
+            out["parameters"]["values"].append(best.double().numpy().round(6).tolist())
+            out["hypotheses"].append({"cost": r.cost.double().numpy().round(6).tolist(),
+                                      "sigmas": r.sigmas.double().numpy().round(5).tolist(),
+                                      "x": r.x.double().numpy().round(5).tolist()})
+            pool = r.next_pool
+            prev_pool = _parents(pool, r.x)
+            prev_img = img
+            out["time_per_frame"].append(round(time.perf_counter() - t0, 4))
+            if overlay:
+                from ..viz import draw_overlay
+                frame = draw_overlay(img, m, camd, best, f"frame {t}  cost {float(r.cost[r.best]):.4f}")
+                if writer is None:
+                    writer = _video_writer(overlay, cam.fps, frame.shape[1], frame.shape[0])
+                writer.write(frame)
+            bar.update(fps=f"{1.0 / max(out['time_per_frame'][-1], 1e-6):.2f}")
+    if writer is not None:
+        writer.release()
+    return out
+
+
+def _parents(pool: torch.Tensor, optimised: torch.Tensor) -> torch.Tensor:
+    """For each next-frame hypothesis, the optimised hypothesis it came from (nearest), whose image
+    points the flow term moves to the next frame."""
+    d = ((pool.unsqueeze(1) - optimised.unsqueeze(0)) ** 2).sum(-1)
+    return optimised[d.argmin(1)]
+
+
+def _video_writer(path, fps, w, h):
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fourcc = cv2.VideoWriter_fourcc(*("mp4v" if path.suffix.lower() in (".mp4", ".m4v", ".mov") else "MJPG"))
+    wr = cv2.VideoWriter(str(path), fourcc, float(fps), (w, h))
+    if not wr.isOpened():
+        raise InputError("cannot open the overlay video for writing", path)
+    return wr
+
+
+def write_result(result: dict, path) -> None:
+    """Write result.json atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(json.dumps(result))
+    tmp.replace(path)
+
+
+def load_result(path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("result file not found", path)
+    try:
+        d = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise InputError(f"not valid JSON ({e.msg}, line {e.lineno})", path) from None
+    for key in ("joints", "joints3d", "joints2d"):
+        if key not in d:
+            raise InputError("missing", path, key)
+    return d
+
+
+def np_array(v, path, field, shape_tail):
+    try:
+        a = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError("expected numbers", path, field) from None
+    if a.ndim != 3 or a.shape[2] != shape_tail:
+        raise InputError(f"expected T x J x {shape_tail}, got shape {a.shape}", path, field)
+    return a
