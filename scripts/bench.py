@@ -10,6 +10,8 @@ Sections:
   cost    frame descriptors of one 640x480 frame with flow (target < 15 ms) and one evaluation
           of the full cost for B = 7 (target < 10 ms) and B = 1000 (target < 300 ms) hypotheses
   optim   one optimisation of B = 7 hypotheses on a rendered frame, 10 iterations (target < 150 ms)
+  track   frames per second of `track` on the arm (k = 3; target >= 20) and body (k = 7, 640x480;
+          target >= 3) experiments, excluding the first frame's initialisation
 """
 from __future__ import annotations
 
@@ -129,7 +131,25 @@ def bench_optim(args, sync):
     return {"optimise_B7_10_iterations_ms": median_ms(run, max(3, args.repeats // 3), warmup=1, sync=sync)}
 
 
-SECTIONS = {"model": bench_model, "render": bench_render, "cost": bench_cost, "optim": bench_optim}
+def bench_track(args, sync):
+    """Frames per second of `track` (after the first frame's initialisation) on the two experiments."""
+    import tempfile
+
+    from torchtrack.data.experiments import make_sequence
+    from torchtrack.track.run import track_sequence
+    out = {}
+    with tempfile.TemporaryDirectory() as d:
+        for which, model in (("arm", "arm"), ("body", "human")):
+            seq = make_sequence(which, f"{d}/{which}", frames=args.track_frames)
+            res = track_sequence(seq, model=model, progress=False)
+            t = res["time_per_frame"][1:]
+            out[f"{which}_frames_per_second"] = round(len(t) / max(sum(t), 1e-9), 3)
+            out[f"{which}_init_seconds"] = res["time_per_frame"][0]
+    return out
+
+
+SECTIONS = {"model": bench_model, "render": bench_render, "cost": bench_cost, "optim": bench_optim,
+            "track": bench_track}
 
 
 def main():
@@ -138,6 +158,7 @@ def main():
     ap.add_argument("--only", default=",".join(SECTIONS), help="comma-separated sections: " + ", ".join(SECTIONS))
     ap.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's own)")
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--track-frames", type=int, default=16, help="frames per experiment in the track section")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)

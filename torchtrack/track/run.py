@@ -69,17 +69,23 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     cam = seq.camera
     seq.frame(0)                                   # frames must match the camera before clicks are read
     from ..data.sequence import load_init
-    ini = load_init(Path(init) if init else seq.path / "init.json", None, cam)
+    from ..model import JOINTS15
+    init_path = Path(init) if init else seq.path / "init.json"
+    ini = load_init(init_path, None, cam)
     name = choose_model(model, ini)
     m = BodyModel(name)
-    ini = load_init(Path(init) if init else seq.path / "init.json", m.joint_names, cam)
+    if name.startswith("arm"):                     # an arm uses its own clicks; the others must be body joints
+        ini = load_init(init_path, list(JOINTS15), cam)
+        ini.joints2d = {k: v for k, v in ini.joints2d.items() if k in m.joint_names}
+    else:
+        ini = load_init(init_path, m.joint_names, cam)
     if len(ini.joints2d) < 3:
         raise InputError(f"at least 3 clicked joints are needed, got {len(ini.joints2d)}",
-                         Path(init) if init else seq.path / "init.json", "joints2d")
+                         init_path, "joints2d")
     rng = parse_frames(frames, len(seq))
     if ini.frame != rng.start:
         raise InputError(f"the clicks are on frame {ini.frame} but tracking starts at frame {rng.start}",
-                         Path(init) if init else seq.path / "init.json", "frame")
+                         init_path, "frame")
     kind = "arm" if name.startswith("arm") else "human"
     d = PAPER_DEFAULTS[kind]
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
