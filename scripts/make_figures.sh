@@ -19,3 +19,20 @@ PY
 torchtrack cost-slice "$tmp/pair" --frame 1 --param l_elbow_flex,r_shoulder_abd,l_hip_flex,root_yaw --range 20 --out scripts/figures/cost_slice.png > /dev/null
 torchtrack cost-slice "$tmp/pair" --frame 1 --param root_tx,root_tz --range 20 --out scripts/figures/cost_slice_translation.png > /dev/null
 rm -rf "$tmp"
+# the full-body and arm experiments (§6): overlay frames of the multiple-hypothesis tracker
+tmp=$(mktemp -d)
+torchtrack experiment body --out "$tmp/body" --methods mht --quiet > /dev/null
+python scripts/overlay_frames.py "$tmp/body/overlay_mht.mp4" scripts/figures/track_body.jpg --frames 0,13,26,39
+torchtrack experiment arm --out "$tmp/arm" --methods mht --quiet > /dev/null
+python scripts/overlay_frames.py "$tmp/arm/overlay_mht.mp4" scripts/figures/track_arm.jpg --frames 0,15,30,45
+rm -rf "$tmp"
+# the real NTU clip, when ../shared/data is there (slow: 1920x1080)
+ntu=../shared/data/video/ntu_drink
+if [ -d "$ntu" ]; then
+  tmp=$(mktemp -d)
+  torchtrack track "$ntu" --model arm --out "$tmp/arm.json" --overlay "$tmp/arm.mp4" --quiet > /dev/null
+  python scripts/overlay_frames.py "$tmp/arm.mp4" scripts/figures/ntu_arm.jpg --frames 0,34,68,102 --scale 0.25
+  torchtrack track "$ntu" --out "$tmp/body.json" --overlay "$tmp/body.mp4" --quiet > /dev/null
+  python scripts/overlay_frames.py "$tmp/body.mp4" scripts/figures/ntu_body.jpg --frames 0,34,68,102 --scale 0.25
+  rm -rf "$tmp"
+fi

@@ -187,6 +187,12 @@ def initial_root_2d(model: BodyModel, camera: Camera, target: torch.Tensor, vali
     mt, st = spread(target)
     m0, s0 = spread(uv0)
     depth = z0.mean(1) * (s0 / st.clamp_min(1e-6)).clamp(0.2, 20)
+    if not bool(trunk.any()) and len(idx) >= 2:
+        # no trunk (an arm): the depth at which the clicked bones, parallel to the image, have
+        # their image lengths (foreshortening only shortens them: the nearest plausible depth)
+        L3 = (j0[0, 1:] - j0[0, :-1]).norm(dim=-1).sum()
+        l2 = ((target[:, 1:] - target[:, :-1]).norm(dim=-1) * (v[:, 1:] * v[:, :-1])).sum(1)
+        depth = (float(camera.K[0, 0]) * L3 / l2.clamp_min(1e-6)).clamp(0.3, 50)
     ray = torch.linalg.solve(camera.K.to(target), torch.cat([mt, torch.ones_like(mt[:, :1])], -1).unsqueeze(-1))[..., 0]
     p_cam = ray * depth[:, None]                                          # the clicks' centre, camera frame
     p_world = (p_cam - camera.t.to(target)) @ camera.R.to(target)
@@ -259,8 +265,9 @@ def _fit(model, jacobian, x0, free, mirror, robust, sigma, prior_weight, options
         free[ties[:, 1]] = False
 
     upright = torch.zeros(L.dim, dtype=x0.dtype, device=x0.device)    # weak: resolves pelvis pitch vs spine
+    arm = not any(n.endswith("hip_flex") for n in L.names)
     for n in ("root_pitch", "root_roll"):                               # and hips, which joints cannot see
-        upright[L.index(n)] = 1.0 / 5.0 ** 2
+        upright[L.index(n)] = 1.0 / (0.3 if arm else 5.0) ** 2          # an arm's torso: upright
     centre = torch.zeros(L.dim, dtype=x0.dtype, device=x0.device)
     if pose_prior:
         upright = upright + L.mask("joint").to(upright) / pose_prior ** 2
