@@ -31,8 +31,8 @@ ntu=../shared/data/video/ntu_drink
 if [ -d "$ntu" ]; then
   tmp=$(mktemp -d)
   torchtrack track "$ntu" --model arm --out "$tmp/arm.json" --overlay "$tmp/arm.mp4" --quiet > /dev/null
-  python scripts/overlay_frames.py "$tmp/arm.mp4" scripts/figures/ntu_arm.jpg --frames 0,34,68,102 --scale 0.25
+  python scripts/overlay_frames.py "$tmp/arm.mp4" scripts/figures/ntu_arm.jpg --frames 0,34,68,102 --crop 860,220,1240,760 --scale 0.6 --cols 4
   torchtrack track "$ntu" --out "$tmp/body.json" --overlay "$tmp/body.mp4" --quiet > /dev/null
-  python scripts/overlay_frames.py "$tmp/body.mp4" scripts/figures/ntu_body.jpg --frames 0,34,68,102 --scale 0.25
+  python scripts/overlay_frames.py "$tmp/body.mp4" scripts/figures/ntu_body.jpg --frames 0,34,68,102 --crop 860,220,1240,760 --scale 0.6 --cols 4
   rm -rf "$tmp"
 fi

@@ -2,6 +2,7 @@
 """Tile chosen frames of a video into one image (for the README's overlay figures).
 
     python scripts/overlay_frames.py VIDEO OUT.jpg [--frames 0,10,20,30] [--scale 0.5] [--cols 2]
+                                     [--crop x0,y0,x1,y1]
 """
 import argparse
 
@@ -16,6 +17,7 @@ def main():
     ap.add_argument("--frames", default="0,10,20,30")
     ap.add_argument("--scale", type=float, default=0.5)
     ap.add_argument("--cols", type=int, default=2)
+    ap.add_argument("--crop", help="x0,y0,x1,y1 in the video's pixels, before scaling")
     args = ap.parse_args()
     want = [int(f) for f in args.frames.split(",")]
     cap = cv2.VideoCapture(args.video)
@@ -25,6 +27,9 @@ def main():
         if not ok:
             break
         if i in want:
+            if args.crop:
+                x0, y0, x1, y1 = (int(v) for v in args.crop.split(","))
+                img = img[y0:y1, x0:x1]
             got[i] = cv2.resize(img, None, fx=args.scale, fy=args.scale, interpolation=cv2.INTER_AREA)
         i += 1
     if not got:
