@@ -4,7 +4,6 @@ import json
 import cv2
 import numpy as np
 import pytest
-import torch
 
 from torchtrack import JOINTS15, Camera, InputError
 from torchtrack.data.sequence import GroundTruth, Init, Sequence, load_gt, load_init, write_sequence

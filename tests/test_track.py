@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from torchtrack import BodyModel, Camera
-from torchtrack.data.sequence import GroundTruth, Init
+from torchtrack.data.sequence import GroundTruth
 from torchtrack.eval.metrics import evaluate, procrustes_align
 from torchtrack.track import depth_flips, initialize, prune, uncertain_directions
 

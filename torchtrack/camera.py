@@ -15,7 +15,7 @@ from pathlib import Path
 
 import torch
 
-from .errors import InputError
+from .errors import InputError, read_json
 
 
 class Camera:
@@ -169,13 +169,7 @@ class Camera:
     def load(cls, path, **kw) -> "Camera":
         """Read ``camera.json``; bad files raise ``InputError`` naming the file, field and value."""
         path = Path(path)
-        if not path.is_file():
-            raise InputError("camera file not found", path)
-        try:
-            d = json.loads(path.read_text())
-        except json.JSONDecodeError as e:
-            raise InputError(f"not valid JSON ({e.msg}, line {e.lineno})", path) from None
-        return cls.from_dict(d, path, **kw)
+        return cls.from_dict(read_json(path, "camera"), path, **kw)
 
     def __repr__(self) -> str:
         return f"Camera({self.width}x{self.height}, f=({self.K[0, 0]:.1f}, {self.K[1, 1]:.1f}), fps={self.fps})"

@@ -11,9 +11,8 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
 
-from .errors import InputError
+from .errors import InputError, read_json
 
 
 def _model(name):
@@ -47,12 +46,7 @@ def load_poses(path, layout):
     makes angle values degrees. Returns (T, D) float32."""
     import torch
     path = Path(path)
-    if not path.is_file():
-        raise InputError("poses file not found", path)
-    try:
-        d = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise InputError(f"not valid JSON ({e.msg}, line {e.lineno})", path) from None
+    d = read_json(path, "poses")
     if not isinstance(d, dict) or not isinstance(d.get("poses"), list) or not d["poses"]:
         raise InputError("expected a non-empty list", path, "poses")
     deg = bool(d.get("degrees", False))
@@ -153,12 +147,11 @@ def cmd_features(args) -> int:
 
 
 def _poses_of(seq_path: Path, model, pose_file=None):
-    from .data.sequence import _read_json
     import torch
     if pose_file:
         return load_poses(pose_file, model.layout)
     p = Path(seq_path) / "poses.json"
-    d = _read_json(p, "poses (give --pose for a sequence without poses.json)")
+    d = read_json(p, "poses (give --pose for a sequence without poses.json)")
     names = d.get("names")
     if names != model.layout.names:
         raise InputError(f"parameter names do not match the '{model.name}' model", p, "names")

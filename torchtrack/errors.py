@@ -1,4 +1,6 @@
 """One error type for bad input, so the CLI can print it as one line and exit non-zero."""
+import json
+from pathlib import Path
 
 
 class InputError(ValueError):
@@ -14,3 +16,16 @@ class InputError(ValueError):
         if field:
             where.append(f"field '{field}'")
         super().__init__(": ".join(where + [message]) if where else message)
+
+
+def read_json(path, what: str = "JSON"):
+    """Parse a JSON file; a missing file, undecodable text or bad JSON raise ``InputError``."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{what} file not found", path)
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise InputError(f"not valid JSON ({e.msg}, line {e.lineno})", path) from None
+    except UnicodeDecodeError:
+        raise InputError("not a text file", path) from None

@@ -30,6 +30,21 @@ def _joint_index(model: BodyModel, names: Sequence[str] | None) -> list[int]:
     return out
 
 
+def _targets(model: BodyModel, target, J: int, k: int, weights):
+    """Targets as (B, J, k) with NaN (missing) rows zeroed, their validity (B, J) and the square
+    roots of the per-joint weights (B, J, 1), zero where missing."""
+    target = torch.as_tensor(target, dtype=model.dtype, device=model.device)
+    if target.ndim == 2:
+        target = target.unsqueeze(0)
+    if target.shape[1:] != (J, k):
+        raise InputError(f"targets must be (B, {J}, {k}), got {tuple(target.shape)}")
+    valid = torch.isfinite(target).all(-1)
+    tgt = torch.where(valid.unsqueeze(-1), target, torch.zeros_like(target))
+    w = torch.ones(J, dtype=model.dtype, device=model.device) if weights is None else \
+        torch.as_tensor(weights, dtype=model.dtype, device=model.device)
+    return target.shape[0], valid, tgt, (w * valid).sqrt().unsqueeze(-1)
+
+
 def mirror_ties(model: BodyModel, free: torch.Tensor, groups=("x_i", "x_d")) -> torch.Tensor:
     """(T, 2) (left, right) column pairs of the given groups to tie, both free; right follows left."""
     L = model.layout
@@ -75,17 +90,7 @@ def fit_joints_3d(model: BodyModel, target: torch.Tensor, joint_names: Sequence[
         ``OptimResult`` (``x`` has the mirrored followers filled in).
     """
     idx = _joint_index(model, joint_names)
-    target = torch.as_tensor(target, dtype=model.dtype, device=model.device)
-    if target.ndim == 2:
-        target = target.unsqueeze(0)
-    B = target.shape[0]
-    if target.shape[1:] != (len(idx), 3):
-        raise InputError(f"targets must be (B, {len(idx)}, 3), got {tuple(target.shape)}")
-    valid = torch.isfinite(target).all(-1)                                  # (B, J)
-    tgt = torch.where(valid.unsqueeze(-1), target, torch.zeros_like(target))
-    w = torch.ones(len(idx), dtype=model.dtype, device=model.device) if weights is None else \
-        torch.as_tensor(weights, dtype=model.dtype, device=model.device)
-    wv = (w * valid).sqrt().unsqueeze(-1)                                  # (B, J, 1)
+    B, valid, tgt, wv = _targets(model, target, len(idx), 3, weights)
     if x0 is None:
         x0 = model.layout.vector(batch=B, dtype=model.dtype, device=model.device)
         root = tgt[:, 0] if valid[:, 0].all() else model.joints(x0)[:, 0]
@@ -121,17 +126,7 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
     """
     idx = _joint_index(model, joint_names)
     cam = camera.to(dtype=model.dtype, device=model.device)
-    target = torch.as_tensor(target, dtype=model.dtype, device=model.device)
-    if target.ndim == 2:
-        target = target.unsqueeze(0)
-    B = target.shape[0]
-    if target.shape[1:] != (len(idx), 2):
-        raise InputError(f"targets must be (B, {len(idx)}, 2), got {tuple(target.shape)}")
-    valid = torch.isfinite(target).all(-1)
-    tgt = torch.where(valid.unsqueeze(-1), target, torch.zeros_like(target))
-    w = torch.ones(len(idx), dtype=model.dtype, device=model.device) if weights is None else \
-        torch.as_tensor(weights, dtype=model.dtype, device=model.device)
-    wv = (w * valid).sqrt().unsqueeze(-1)
+    B, valid, tgt, wv = _targets(model, target, len(idx), 2, weights)
     yaw_starts = 1
     if x0 is None:
         x0 = initial_root_2d(model, cam, tgt, valid, idx)

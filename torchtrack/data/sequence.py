@@ -25,21 +25,10 @@ import cv2
 import numpy as np
 
 from ..camera import Camera
-from ..errors import InputError
+from ..errors import InputError, read_json
 
 IMAGE_EXT = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm")
 VIDEO_EXT = (".avi", ".mp4", ".mov", ".mkv", ".webm", ".mpg", ".mpeg", ".m4v")
-
-
-def _read_json(path: Path, what: str):
-    if not path.is_file():
-        raise InputError(f"{what} file not found", path)
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise InputError(f"not valid JSON ({e.msg}, line {e.lineno})", path) from None
-    except UnicodeDecodeError:
-        raise InputError("not a text file", path) from None
 
 
 def _finite_pair(v, path, field) -> list[float]:
@@ -71,7 +60,7 @@ def load_init(path, joint_names: Seq[str] | None = None, camera: Camera | None =
         camera: if given, clicks outside its image are an error.
     """
     path = Path(path)
-    d = _read_json(path, "init")
+    d = read_json(path, "init")
     if not isinstance(d, dict):
         raise InputError(f"expected a JSON object, got {type(d).__name__}", path)
     frame = d.get("frame", 0)
@@ -110,7 +99,7 @@ class GroundTruth:
 
 def load_gt(path) -> GroundTruth:
     path = Path(path)
-    d = _read_json(path, "ground-truth")
+    d = read_json(path, "ground-truth")
     if not isinstance(d, dict):
         raise InputError(f"expected a JSON object, got {type(d).__name__}", path)
     names = d.get("joints")

@@ -13,7 +13,6 @@ metric ``W`` (``scale``), defaults and left/right mirror pairs. Everything else 
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -21,7 +20,7 @@ from pathlib import Path
 
 import torch
 
-from ..errors import InputError
+from ..errors import InputError, read_json
 from .superquadric import SHAPE_PARAMS
 
 MODELS_DIR = Path(os.environ.get("TORCHTRACK_MODELS", Path(__file__).resolve().parents[2] / "models"))
@@ -54,10 +53,7 @@ def resolve_model(name_or_path: str | os.PathLike) -> tuple[Path, Path]:
 
 def load_shape_file(path: Path) -> dict:
     """Read and check a model's shape file (parts, proportions, joints)."""
-    try:
-        spec = json.loads(Path(path).read_text())
-    except json.JSONDecodeError as e:
-        raise InputError(f"not valid JSON ({e.msg}, line {e.lineno})", path) from None
+    spec = read_json(path, "shape")
     for key in ("parts", "proportions", "joints"):
         if not isinstance(spec.get(key), dict):
             raise InputError("missing or not an object", path, key)

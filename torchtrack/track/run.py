@@ -16,17 +16,16 @@ import time
 from pathlib import Path
 
 import cv2
-import numpy as np
 import torch
 
 from ..cost import CostConfig
 from ..data.sequence import Sequence
-from ..errors import InputError
+from ..errors import InputError, read_json
 from ..image import FeatureConfig, compute_features
 from ..model import BodyModel
 from ..progress import Progress
 from .hypotheses import MHTConfig, MultipleHypothesisTracker
-from .initialize import InitConfig, initialize
+from .initialize import initialize
 
 METHODS = ("mht", "single")
 PAPER_DEFAULTS = {"arm": dict(hypotheses=3, directions=1, factor=1), "human": dict(hypotheses=7, directions=3, factor=1)}
@@ -173,23 +172,10 @@ def write_result(result: dict, path) -> None:
 
 def load_result(path) -> dict:
     path = Path(path)
-    if not path.is_file():
-        raise InputError("result file not found", path)
-    try:
-        d = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise InputError(f"not valid JSON ({e.msg}, line {e.lineno})", path) from None
+    d = read_json(path, "result")
+    if not isinstance(d, dict):
+        raise InputError(f"expected a JSON object, got {type(d).__name__}", path)
     for key in ("joints", "joints3d", "joints2d"):
         if key not in d:
             raise InputError("missing", path, key)
     return d
-
-
-def np_array(v, path, field, shape_tail):
-    try:
-        a = np.asarray(v, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise InputError("expected numbers", path, field) from None
-    if a.ndim != 3 or a.shape[2] != shape_tail:
-        raise InputError(f"expected T x J x {shape_tail}, got shape {a.shape}", path, field)
-    return a
