@@ -11,7 +11,7 @@ import torch
 from torchtrack import BodyModel, Camera
 from torchtrack.data.sequence import GroundTruth
 from torchtrack.eval.metrics import evaluate, procrustes_align
-from torchtrack.track import depth_flips, initialize, prune, uncertain_directions
+from torchtrack.track import depth_flips, initialize_from_clicks, prune, uncertain_directions
 
 D = math.pi / 180
 
@@ -76,7 +76,7 @@ def test_initialisation_from_noisy_clicks(body_seq):
     gt = seq.gt()
     clicks = np.array([ini.joints2d[n] for n in gt.joints])
     assert 0.5 < np.abs(clicks - gt.joints2d[0]).max() <= 2.0 + 1e-6          # ±2 px noise
-    pool, info = initialize(m, seq.camera, compute_features(seq.frame(0)), ini, k=7)
+    pool, info = initialize_from_clicks(m, seq.camera, compute_features(seq.frame(0)), ini, k=7)
     assert 1 <= len(pool) <= 7
     uv, _ = seq.camera.project(m.joints(pool[:1]))
     err = np.linalg.norm(uv[0].double().numpy() - gt.joints2d[0], axis=-1)

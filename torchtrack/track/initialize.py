@@ -120,7 +120,7 @@ def depth_flips(model, camera, x: torch.Tensor, names) -> torch.Tensor:
     return torch.stack(out) if out else j.new_zeros(0, *j.shape)
 
 
-def initialize(model, camera, features, init, k: int = 7, config: InitConfig | None = None,
+def initialize_from_clicks(model, camera, features, init, k: int = 7, config: InitConfig | None = None,
                cost: CostConfig | None = None):
     """The initial pool (≤ k, D) from 2D clicks, and diagnostics.
 

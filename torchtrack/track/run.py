@@ -25,7 +25,7 @@ from ..image import FeatureConfig, compute_features
 from ..model import BodyModel
 from ..progress import Progress
 from .hypotheses import MHTConfig, MultipleHypothesisTracker
-from .initialize import initialize
+from .initialize import initialize_from_clicks
 
 METHODS = ("mht", "single")
 PAPER_DEFAULTS = {"arm": dict(hypotheses=3, directions=1, factor=1), "human": dict(hypotheses=7, directions=3, factor=1)}
@@ -109,7 +109,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
             t0 = time.perf_counter()
             feats = compute_features(img, prev_img, fcfg)
             if pool is None:
-                pool, info = initialize(m, cam, feats, ini, k=cfg.hypotheses)
+                pool, info = initialize_from_clicks(m, cam, feats, ini, k=cfg.hypotheses)
                 out["init"] = info
                 prev_pool = None
             if velocity is not None and cfg.velocity:
