@@ -191,20 +191,18 @@ def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
         dis = _dis(cfg.flow_preset)
         fw = dis.calc(pg, grey, None)                                             # at prev pixels
         bw = dis.calc(grey, pg, None)                                             # at this frame's pixels
+        out_cur = _inconsistency(bw, fw, cfg.fb_threshold)
         to_t = lambda a: torch.from_numpy(a).to(**kw)  # noqa: E731
-        ffw, fbw = to_t(fw), to_t(bw)
-        # the outlier and motion-boundary maps at half resolution (the latter is smoothed anyway):
-        # flows halved in size and in value, so gradients stay in flow pixels per pixel
-        hw = ((W + 1) // 2, (H + 1) // 2)
-        fw_h = cv2.resize(fw, hw, interpolation=cv2.INTER_AREA) * np.float32(0.5)
-        bw_h = cv2.resize(bw, hw, interpolation=cv2.INTER_AREA) * np.float32(0.5)
-        out_h = to_t(_inconsistency(bw_h, fw_h, 0.5 * cfg.fb_threshold))[None, None]
-        gm = _flow_gradient_magnitude(to_t(bw_h)) / cfg.mb_flow_scale
-        raw = torch.maximum(1.0 - torch.exp(-gm * gm), out_h[0, 0])[None, None]
+        ffw, fbw, outlier = to_t(fw), to_t(bw), to_t(out_cur)
+        gm = _flow_gradient_magnitude(fbw) / cfg.mb_flow_scale
+        raw = torch.maximum(1.0 - torch.exp(-gm * gm), outlier)[None, None]
+        # smooth at half resolution (the map is smooth by construction), then upsample. (Computing
+        # the outlier and discontinuity maps themselves at half resolution is 4 ms faster but
+        # doubles the drift of tracking from the true pose: scripts/track_from_truth.py.)
+        half = F.avg_pool2d(raw, 2, ceil_mode=True)
         hs = cfg.mb_sigma / 2
         km = _kernel(hs)
-        up = lambda t: F.interpolate(t, scale_factor=2.0, mode="bilinear", align_corners=False)[0, 0, :H, :W]  # noqa: E731
-        outlier = up(out_h)
-        mb = (2.0 * up(kornia.filters.gaussian_blur2d(raw, (km, km), (hs, hs)))).clamp(0, 1)
-        # (a boundary band a few pixels wide reaches 1 after smoothing)
+        mbs = F.interpolate(kornia.filters.gaussian_blur2d(half, (km, km), (hs, hs)), scale_factor=2.0,
+                            mode="bilinear", align_corners=False)[0, 0, :H, :W]
+        mb = (2.0 * mbs).clamp(0, 1)   # a boundary band a few pixels wide reaches 1 after smoothing
     return FrameFeatures(smooth[0, 0], gx, gy, mag, edge_scale, outlier, mb, ffw, fbw, cfg)
