@@ -71,15 +71,23 @@ def load_init(path, joint_names: Seq[str] | None = None, camera: Camera | None =
         raise InputError(f"expected a non-empty object of joint name → [u, v], got {j!r}", path, "joints2d")
     out = {}
     for name, v in j.items():
-        if joint_names is not None and name not in joint_names:
-            raise InputError(f"unknown joint name '{name}' (known: {', '.join(joint_names)})", path,
-                             f"joints2d.{name}")
         uv = _finite_pair(v, path, f"joints2d.{name}")
         if camera is not None and not (-0.5 <= uv[0] <= camera.width - 0.5 and -0.5 <= uv[1] <= camera.height - 0.5):
             raise InputError(f"click {v!r} lies outside the {camera.width}x{camera.height} image", path,
                              f"joints2d.{name}")
         out[name] = uv
-    return Init(frame, out)
+    init = Init(frame, out)
+    if joint_names is not None:
+        check_joint_names(init, joint_names, path)
+    return init
+
+
+def check_joint_names(init: Init, joint_names: Seq[str], path=None) -> None:
+    """Raise ``InputError`` for the first clicked name not in ``joint_names``."""
+    for name in init.joints2d:
+        if name not in joint_names:
+            raise InputError(f"unknown joint name '{name}' (known: {', '.join(joint_names)})", path,
+                             f"joints2d.{name}")
 
 
 # ----------------------------------------------------------------------------- gt.json

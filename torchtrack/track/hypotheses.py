@@ -124,8 +124,10 @@ class MultipleHypothesisTracker:
         best = int(torch.argmin(cost))
         ns = cfg.directions if cfg.sample else 0
         sig = x.new_zeros(x.shape[0], max(ns, 0))
-        if not cfg.sample or ns == 0:
-            return FrameResult(x, cost, sig, best, x[best:best + 1].clone() if not cfg.sample else x, cost[[best]])
+        if not cfg.sample:                                               # the single-hypothesis tracker
+            return FrameResult(x, cost, sig, best, x[best:best + 1].clone(), cost[[best]])
+        if ns == 0:                                                      # no sampling: the optima go on
+            return FrameResult(x, cost, sig, best, x.clone(), cost.clone())
         n_nodes = m.n_nodes
         lam, V = uncertain_directions(res.H * n_nodes, self.wf, ns)        # Hessian of the total cost
         sig = lam.clamp_min(1e-12).rsqrt().clamp(max=cfg.max_sigma)      # (k, ns)

@@ -67,17 +67,17 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     seq = Sequence(seq_path, video=video, camera=camera)
     cam = seq.camera
     seq.frame(0)                                   # frames must match the camera before clicks are read
-    from ..data.sequence import load_init
+    from ..data.sequence import check_joint_names, load_init
     from ..model import JOINTS15
     init_path = Path(init) if init else seq.path / "init.json"
     ini = load_init(init_path, None, cam)
     name = choose_model(model, ini)
     m = BodyModel(name)
     if name.startswith("arm"):                     # an arm uses its own clicks; the others must be body joints
-        ini = load_init(init_path, list(JOINTS15), cam)
+        check_joint_names(ini, list(JOINTS15), init_path)
         ini.joints2d = {k: v for k, v in ini.joints2d.items() if k in m.joint_names}
     else:
-        ini = load_init(init_path, m.joint_names, cam)
+        check_joint_names(ini, m.joint_names, init_path)
     if len(ini.joints2d) < 3:
         raise InputError(f"at least 3 clicked joints are needed, got {len(ini.joints2d)}",
                          init_path, "joints2d")
