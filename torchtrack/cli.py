@@ -1,4 +1,4 @@
-"""Command line: ``torchtrack info | render``.
+"""Command line: ``torchtrack info | render | features | cost-slice | track | evaluate | experiment | synth | compare``.
 
 Bad input ends with one line ``torchtrack: error: <file>: field '<f>': <what>`` on stderr and
 exit status 2; nothing half-written is left behind.
@@ -208,7 +208,9 @@ def cmd_track(args) -> int:
     res = track_sequence(args.seq, model=args.model, method=args.method, hypotheses=args.hypotheses,
                          directions=args.directions, factor=args.factor, frames=args.frames, seed=args.seed,
                          video=args.video, camera=args.camera, init=args.init, overlay=args.overlay,
-                         iterations=args.iterations, progress=not args.quiet, velocity=args.velocity)
+                         iterations=args.iterations, progress=not args.quiet, velocity=args.velocity,
+                         particles=args.particles, layers=args.layers, survival=args.survival,
+                         diffusion=args.diffusion, samples=args.samples, css_scale=args.css_scale)
     write_result(res, args.out)
     t = res["time_per_frame"]
     print(json.dumps({"result": str(args.out), "model": res["model"], "frames": len(t),
@@ -244,6 +246,43 @@ def cmd_experiment(args) -> int:
                              background=args.background, seed=args.seed, progress=not args.quiet)
     print(json.dumps(summary))
     return 0
+
+
+def cmd_synth(args) -> int:
+    from .mocap.synth import synth_from_bvh
+    dist = args.distance if args.distance == "auto" else _positive(args.distance, "--distance")
+    out = synth_from_bvh(args.bvh, args.out, distance=dist, azimuth=args.azimuth, elevation=args.elevation,
+                         step=args.step, start=args.start, frames=args.frames, background=args.background,
+                         noise=args.noise, mismatch=args.mismatch, click_noise=args.click_noise, seed=args.seed,
+                         width=args.width, height=args.height, fov=args.fov, units=args.units,
+                         progress=not args.quiet)
+    print(json.dumps(out))
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from .compare import compare
+    try:
+        sweep = [float(f) for f in args.sweep.split(",") if f.strip()]
+    except ValueError:
+        raise InputError(f"expected comma-separated numbers, got {args.sweep!r}", None, "--sweep") from None
+    if any(not math.isfinite(f) or f <= 0 for f in sweep):
+        raise InputError(f"budget factors must be positive, got {args.sweep!r}", None, "--sweep")
+    s = compare(args.seq, methods=[m.strip() for m in args.methods.split(",") if m.strip()], seeds=args.seeds,
+                out=args.out, budget=None if args.budget == "none" else args.budget, sweep=sweep,
+                frames=args.frames, layers=args.layers, iterations=args.iterations, progress=not args.quiet)
+    print(json.dumps({"out": str(args.out), "mean_over_sequences": s["mean_over_sequences"]}))
+    return 0
+
+
+def _positive(v, name):
+    try:
+        f = float(v)
+    except ValueError:
+        raise InputError(f"expected a number or 'auto', got {v!r}", None, name) from None
+    if not math.isfinite(f) or f <= 0:
+        raise InputError(f"expected a positive number, got {v!r}", None, name)
+    return f
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -301,7 +340,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--init", help="init.json instead of SEQ/init.json")
     p.add_argument("--out", required=True, help="result.json")
     p.add_argument("--model", default="human", help="human | arm (follows the clicked arm) | arm_left | PATH")
-    p.add_argument("--method", default="mht", help="mht (default) | single (the optimiser alone)")
+    p.add_argument("--method", default="mht",
+                   help="mht (default) | single (the optimiser alone) | css | condensation | apf")
+    p.add_argument("--particles", type=int, help="condensation / apf: particles (per layer), default 200")
+    p.add_argument("--layers", type=int, default=5, help="apf: annealing layers M")
+    p.add_argument("--survival", type=float, default=0.5, help="apf: survival rate alpha per layer")
+    p.add_argument("--diffusion", type=float, default=1.0, help="particle diffusion sigma (metric units: 1 = 0.1 rad, 5 cm)")
+    p.add_argument("--samples", type=int, default=3, help="css: samples per hypothesis")
+    p.add_argument("--css-scale", type=float, default=4.0, help="css: covariance inflation (std factor)")
     p.add_argument("--hypotheses", type=int, help="k (paper: 7 body, 3 arm)")
     p.add_argument("--directions", type=int, help="ns (paper: 3 body, 1 arm)")
     p.add_argument("--factor", type=int, help="pf (paper: 1)")
@@ -320,6 +366,41 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", help="PNG of the error over time")
     p.add_argument("--per-frame", action="store_true", help="include per-frame errors in the JSON")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("synth", help="render a BVH motion-capture clip (retargeted onto the model) into a sequence")
+    p.add_argument("--bvh", required=True, help="BVH file (CMU, Bandai Namco, FAIR skeletons)")
+    p.add_argument("--out", required=True, help="output sequence folder")
+    p.add_argument("--distance", default="auto", help="camera distance (m), or auto: the whole motion in view")
+    p.add_argument("--azimuth", type=float, default=0.0, help="camera azimuth (deg) about the vertical; 0: in front")
+    p.add_argument("--elevation", type=float, default=0.3, help="camera height above the motion's centre (m)")
+    p.add_argument("--step", type=int, help="frame step (default: file rate / 30, e.g. 4 for 120 fps)")
+    p.add_argument("--start", type=int, help="first file frame (default 4 for CMU clips, else 0)")
+    p.add_argument("--frames", type=int, help="at most this many output frames")
+    p.add_argument("--background", help="background image (default ../shared/data's coffee photo, else clutter)")
+    p.add_argument("--noise", type=float, default=2.5, help="sensor noise sigma, grey levels")
+    p.add_argument("--mismatch", type=float, default=1.0, help="shape mismatch scale (0: the fitted shape)")
+    p.add_argument("--click-noise", type=float, default=2.0, help="uniform noise (± px) on init.json's clicks")
+    p.add_argument("--units", default="auto", help="auto | m | cm | mm | inch | cmu")
+    p.add_argument("--width", type=int, default=640)
+    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--fov", type=float, default=50.0, help="horizontal field of view, degrees")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_synth)
+
+    p = sub.add_parser("compare", help="every method on every sequence and seed, the same initialisation; tables, plots")
+    p.add_argument("seq", nargs="+", help="sequence folders with gt.json")
+    p.add_argument("--methods", default="mht,single,css,condensation,apf")
+    p.add_argument("--seeds", type=int, default=3, help="seeds per stochastic method")
+    p.add_argument("--budget", default="evaluations", choices=["evaluations", "time", "none"],
+                   help="give every method mht's cost evaluations (or wall time) per frame; none: defaults")
+    p.add_argument("--sweep", default="1", help="budget factors for the accuracy-against-time plot, e.g. 0.5,1,2")
+    p.add_argument("--frames", help="A:B, frames to track (default all)")
+    p.add_argument("--layers", type=int, default=5, help="annealing layers of apf")
+    p.add_argument("--iterations", type=int, default=6, help="optimiser iterations per frame (mht, single, css)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("experiment", help="the paper's §6 experiments: render, track, evaluate")
     p.add_argument("which", choices=["arm", "body"])

@@ -60,12 +60,14 @@ COLORS = [(200, 80, 30), (40, 140, 240), (60, 170, 60), (30, 30, 200), (160, 60,
 
 
 def line_plot(x, ys: dict, title: str = "", xlabel: str = "", ylabel: str = "", size=(640, 400),
-              vlines=()) -> np.ndarray:
-    """A line plot as a BGR image: ``ys`` maps a legend label to y values over ``x``."""
+              vlines=(), markers: bool = False) -> np.ndarray:
+    """A line plot as a BGR image: ``ys`` maps a legend label to y values over ``x`` (or over
+    ``x[label]`` when ``x`` is a dict: one x per series); ``markers`` draws each point."""
     W, H = size
     img = np.full((H, W, 3), 255, np.uint8)
     L, R, T, B = 70, 20, 35, 50
-    x = np.asarray(x, np.float64)
+    xd = {k: np.asarray(x[k], np.float64) for k in ys} if isinstance(x, dict) else None
+    x = np.concatenate(list(xd.values())) if xd else np.asarray(x, np.float64)
     allv = np.concatenate([np.asarray(v, np.float64) for v in ys.values()])
     allv = allv[np.isfinite(allv)]
     y0, y1 = (float(allv.min()), float(allv.max())) if allv.size else (0.0, 1.0)
@@ -94,10 +96,13 @@ def line_plot(x, ys: dict, title: str = "", xlabel: str = "", ylabel: str = "", 
         cv2.line(img, a, b, (150, 150, 150), 1, cv2.LINE_AA)
     for i, (name, v) in enumerate(ys.items()):
         v = np.asarray(v, np.float64)
-        pts = np.array([P(a, b) for a, b in zip(x, v) if np.isfinite(b)], np.int32)
+        pts = np.array([P(a, b) for a, b in zip(xd[name] if xd else x, v) if np.isfinite(b)], np.int32)
         c = COLORS[i % len(COLORS)]
         if len(pts) > 1:
             cv2.polylines(img, [pts], False, c, 2, cv2.LINE_AA)
+        if markers:
+            for p in pts:
+                cv2.circle(img, (int(p[0]), int(p[1])), 4, c, -1, cv2.LINE_AA)
         cv2.putText(img, name, (L + 10, T + 18 + 16 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.45, c, 1, cv2.LINE_AA)
     cv2.putText(img, title, (L, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.putText(img, xlabel, (W // 2 - 4 * len(xlabel), H - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1,

@@ -169,6 +169,7 @@ class Objective:
         s = torch.tensor(self.cfg.window ** 2, **kw)
         self.rho_out = float(self.rho(s, self.cfg.sigma_edge, self.cfg.nu).rho)
         self.prev_uv = None
+        self.evaluations = 0          # hypotheses evaluated so far (a pool of B counts B), for budgets
         if x_prev is not None and features.has_flow:
             with torch.no_grad():
                 uvp, _ = self.camera.project(model(x_prev.to(**kw)).nodes)          # (Bp, N, 2)
@@ -207,6 +208,7 @@ class Objective:
         m, cam, cfg = self.model, self.camera, self.cfg
         x = m._check(x)
         B, N = x.shape[0], m.n_nodes
+        self.evaluations += B
         if linearize:
             uv, depth, J, st = m.image_jacobian(x, cam, cols=cols)
         else:

@@ -59,8 +59,10 @@ def arm_motion(layout, T: int, side: str = "r") -> torch.Tensor:
     return layout.clamp(torch.stack(rows))
 
 
-def mismatch(layout, poses: torch.Tensor, seed: int = 0) -> torch.Tensor:
-    """The rendered body's shape and proportions, different from the tracker's defaults."""
+def mismatch(layout, poses: torch.Tensor, seed: int = 0, amount: float = 1.0) -> torch.Tensor:
+    """The rendered body's shape and proportions, different from the tracker's defaults: limb
+    cross-sections 10–25 % wider (loose clothing on torso, upper arms, thighs), bone lengths ±4 %,
+    left and right alike; ``amount`` scales every deviation (0: none)."""
     g = np.random.default_rng(seed)
     x = poses.clone()
     names = layout.names
@@ -73,6 +75,7 @@ def mismatch(layout, poses: torch.Tensor, seed: int = 0) -> torch.Tensor:
             f = 1.1 + (0.15 if loose else 0.0) * g.uniform(0.5, 1.0)
         elif layout.groups[i] == "x_i" and float(layout.default[i]) != 0:
             f = 1.0 + g.uniform(-0.04, 0.04)
+        f = 1.0 + amount * (f - 1.0)
         if f != 1.0:
             x[:, i] *= f
             twin = "r_" + n[2:] if n.startswith("l_") else None

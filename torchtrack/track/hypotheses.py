@@ -125,9 +125,10 @@ class MultipleHypothesisTracker:
         ns = cfg.directions if cfg.sample else 0
         sig = x.new_zeros(x.shape[0], max(ns, 0))
         if not cfg.sample:                                               # the single-hypothesis tracker
-            return FrameResult(x, cost, sig, best, x[best:best + 1].clone(), cost[[best]])
+            return FrameResult(x, cost, sig, best, x[best:best + 1].clone(), cost[[best]],
+                               {"evaluations": obj.evaluations})
         if ns == 0:                                                      # no sampling: the optima go on
-            return FrameResult(x, cost, sig, best, x.clone(), cost.clone())
+            return FrameResult(x, cost, sig, best, x.clone(), cost.clone(), {"evaluations": obj.evaluations})
         n_nodes = m.n_nodes
         lam, V = uncertain_directions(res.H * n_nodes, self.wf, ns)        # Hessian of the total cost
         sig = lam.clamp_min(1e-12).rsqrt().clamp(max=cfg.max_sigma)      # (k, ns)
@@ -140,4 +141,5 @@ class MultipleHypothesisTracker:
         samples = torch.maximum(torch.minimum(samples, self.upper), self.lower)
         scores = obj.edge_cost(samples)
         keep = prune(samples, scores, cfg.hypotheses, self.metric, cfg.min_separation)
-        return FrameResult(x, cost, sig, best, samples[keep], scores[keep], {"samples": samples.shape[0]})
+        return FrameResult(x, cost, sig, best, samples[keep], scores[keep],
+                           {"samples": samples.shape[0], "evaluations": obj.evaluations})

@@ -7,7 +7,8 @@ write ``result.json`` (and an overlay video).
      "frames": [frame indices], "model": name,
      "parameters": {"names": [...], "values": T x D},           the per-frame estimate
      "hypotheses": [{"cost": [k], "sigmas": [k x ns], "x": [k x D]}, ...]   every frame's pool
-     "time_per_frame": [seconds], "settings": {...}, "init": {...}}
+     "time_per_frame": [seconds, initialisation left out], "evaluations_per_frame": [hypotheses costed],
+     "settings": {...}, "init": {...}, "init_seconds": s}
 """
 from __future__ import annotations
 
@@ -26,8 +27,9 @@ from ..model import BodyModel
 from ..progress import Progress
 from .hypotheses import MHTConfig, MultipleHypothesisTracker
 from .initialize import initialize_from_clicks
+from .particles import CovarianceScaledTracker, CSSConfig, ParticleTracker, PFConfig
 
-METHODS = ("mht", "single")
+METHODS = ("mht", "single", "css", "condensation", "apf")
 PAPER_DEFAULTS = {"arm": dict(hypotheses=3, directions=1, factor=1), "human": dict(hypotheses=7, directions=3, factor=1)}
 
 
@@ -59,8 +61,17 @@ def parse_frames(spec: str | None, n: int) -> range:
 def track_sequence(seq_path, model: str = "human", method: str = "mht", hypotheses: int | None = None,
                    directions: int | None = None, factor: int | None = None, frames: str | None = None,
                    seed: int = 0, video=None, camera=None, init=None, overlay=None, iterations: int = 6,
-                   progress: bool = True, cost: CostConfig | None = None, velocity: float = 0.8) -> dict:
-    """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc)."""
+                   progress: bool = True, cost: CostConfig | None = None, velocity: float = 0.8,
+                   particles: int | None = None, layers: int = 5, survival: float = 0.5, diffusion: float = 1.0,
+                   samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None) -> dict:
+    """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
+
+    ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
+    sampling: ``samples`` per hypothesis, covariance × ``css_scale``²), ``condensation`` or
+    ``apf`` (``particles`` per layer, default 200; ``layers``, ``survival`` α, ``diffusion`` σ_0
+    in metric units; no velocity prediction: the diffusion is their motion model).
+    ``init_cache``: a dict shared between calls on the same sequence, so that every method starts
+    from the same initialisation (``torchtrack compare``)."""
     if method not in METHODS:
         raise InputError(f"unknown method '{method}' (known: {', '.join(METHODS)})", None, "--method")
     torch.manual_seed(seed)
@@ -91,16 +102,36 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity)
     if method == "single":
         cfg.hypotheses = 1
+    particle = method in ("condensation", "apf")
+    if particle:
+        cfg.velocity = 0.0
+    gen = torch.Generator().manual_seed(seed)
     # the arm's root (the shoulder's place and the torso's orientation) is fixed after the
     # initialisation: the paper's 7-DOF arm; the body tracks all of x_a
     free = m.layout.mask("joint") if kind == "arm" else m.layout.mask("x_a")
-    tracker = MultipleHypothesisTracker(m, cam, cfg, cost, free=free)
+    if method == "css":
+        tracker = CovarianceScaledTracker(m, cam, CSSConfig(hypotheses=cfg.hypotheses, samples=samples, scale=css_scale,
+                                                            iterations=iterations), cost, free=free, generator=gen)
+    elif particle:
+        pcfg = PFConfig(particles=particles or 200, layers=layers, survival=survival, diffusion=diffusion,
+                        hypotheses=cfg.hypotheses)
+        tracker = ParticleTracker(m, cam, method, pcfg, cost, free=free, generator=gen)
+    else:
+        tracker = MultipleHypothesisTracker(m, cam, cfg, cost, free=free)
     fcfg = FeatureConfig()
     out = {"model": m.name, "joints": m.joint_names, "frames": [], "joints3d": [], "joints2d": [],
            "parameters": {"names": m.layout.names, "values": []}, "hypotheses": [], "time_per_frame": [],
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
                         "factor": cfg.factor, "iterations": cfg.iterations, "velocity": cfg.velocity, "seed": seed,
                         "frames": [rng.start, rng.stop], "robust": (cost or CostConfig()).robust}}
+    if method == "css":
+        out["settings"].update(samples=samples, css_scale=css_scale)
+    if particle:
+        out["settings"].update(particles=pcfg.particles, layers=layers if method == "apf" else 1,
+                               survival=survival, diffusion=diffusion, velocity=0.0)
+        out["settings"].pop("directions")
+        out["settings"].pop("factor")
+    out["evaluations_per_frame"] = []
     writer = None
     prev_img, pool, prev_pool, last, velocity = None, None, None, None, None
     camd = cam.to(dtype=m.dtype)
@@ -109,12 +140,32 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
             t0 = time.perf_counter()
             feats = compute_features(img, prev_img, fcfg)
             if pool is None:
-                pool, info = initialize_from_clicks(m, cam, feats, ini, k=cfg.hypotheses)
+                ti = time.perf_counter()
+                # one initialisation for every method: the paper's pool size (or more), cut to k
+                k_init = max(cfg.hypotheses, d["hypotheses"])
+                key = (name, k_init, rng.start)
+                if init_cache is not None and key in init_cache:
+                    pool, info = init_cache[key]
+                    pool = pool.clone()
+                else:
+                    pool, info = initialize_from_clicks(m, cam, feats, ini, k=k_init)
+                    if init_cache is not None:
+                        init_cache[key] = (pool.clone(), info)
+                if not particle:
+                    pool = pool[:cfg.hypotheses]
                 out["init"] = info
+                out["init_seconds"] = round(time.perf_counter() - ti, 3)
+                t0 += time.perf_counter() - ti                  # time_per_frame leaves the initialisation out
                 prev_pool = None
+                if particle:
+                    tracker.start(pool)
             if velocity is not None and cfg.velocity:
                 pool = m.layout.clamp(pool + cfg.velocity * velocity)         # constant-velocity prediction
-            r = tracker.step(pool, feats, prev_pool)
+            if particle:
+                r = tracker.step(feats, None if last is None else last[None])
+            else:
+                r = tracker.step(pool, feats, prev_pool)
+            out["evaluations_per_frame"].append(int(r.extra.get("evaluations", 0)))
             best = r.x[r.best]
             velocity = None if last is None else best - last
             last = best
