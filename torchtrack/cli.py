@@ -345,7 +345,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--particles", type=int, help="condensation / apf: particles (per layer), default 200")
     p.add_argument("--layers", type=int, default=5, help="apf: annealing layers M")
     p.add_argument("--survival", type=float, default=0.5, help="apf: survival rate alpha per layer")
-    p.add_argument("--diffusion", type=float, default=1.0, help="particle diffusion sigma (metric units: 1 = 0.1 rad, 5 cm)")
+    p.add_argument("--diffusion", type=float, default=0.5,
+                   help="particle diffusion sigma per frame (metric units: 0.5 = 0.05 rad, 2.5 cm)")
     p.add_argument("--samples", type=int, default=3, help="css: samples per hypothesis")
     p.add_argument("--css-scale", type=float, default=4.0, help="css: covariance inflation (std factor)")
     p.add_argument("--hypotheses", type=int, help="k (paper: 7 body, 3 arm)")

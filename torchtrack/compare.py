@@ -40,7 +40,7 @@ def _time_per_eval(seq, frames, cache, seed):
     import torch
 
     from .cost import Objective
-    from .data.sequence import Sequence, load_init
+    from .data.sequence import Sequence
     from .image import FeatureConfig, compute_features
     from .model import BodyModel
     s = Sequence(seq)
@@ -102,7 +102,6 @@ def compare(sequences, methods=("mht", "single", "css", "condensation", "apf"), 
             budget: str | None = "evaluations", sweep=(1.0,), frames: str | None = None, layers: int = 5,
             iterations: int = 6, progress: bool = True) -> dict:
     """Run the comparison and write its files (see the module doc); returns summary.json's dict."""
-    from .track.run import parse_frames  # noqa: F401  (frames are checked by track_sequence)
     for m in methods:
         if m not in METHODS:
             raise InputError(f"unknown method '{m}' (known: {', '.join(METHODS)})", None, "--methods")

@@ -14,7 +14,6 @@ becomes an extra joint named ``<parent>_end``.
 """
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path

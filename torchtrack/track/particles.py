@@ -151,7 +151,7 @@ class PFConfig:
     particles: int = 200
     layers: int = 5
     survival: float = 0.5
-    diffusion: float = 1.0
+    diffusion: float = 0.5
     temperature: float = 1.0
     hypotheses: int = 7
 

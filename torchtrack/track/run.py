@@ -62,7 +62,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    directions: int | None = None, factor: int | None = None, frames: str | None = None,
                    seed: int = 0, video=None, camera=None, init=None, overlay=None, iterations: int = 6,
                    progress: bool = True, cost: CostConfig | None = None, velocity: float = 0.8,
-                   particles: int | None = None, layers: int = 5, survival: float = 0.5, diffusion: float = 1.0,
+                   particles: int | None = None, layers: int = 5, survival: float = 0.5, diffusion: float = 0.5,
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
