@@ -36,3 +36,16 @@ if [ -d "$ntu" ]; then
   python scripts/overlay_frames.py "$tmp/body.mp4" scripts/figures/ntu_body.jpg --frames 0,34,68,102 --crop 860,220,1240,760 --scale 0.6 --cols 4
   rm -rf "$tmp"
 fi
+# the comparison on four motion-capture sequences (issue 6; slow: about 45 min on 2 cores)
+if [ -d ../shared/data/mocap ]; then
+  PY=python bash scripts/compare_mocap.sh out/compare 40
+  python - out/compare <<'PY'
+import sys, cv2, numpy as np
+d = sys.argv[1]
+cv2.imwrite("scripts/figures/compare_accuracy_vs_time.png", cv2.imread(f"{d}/result/accuracy_vs_time.png"))
+tiles = [cv2.imread(f"{d}/result/{s}/error_over_time.png") for s in ("walk_07_03", "dance_05_15", "jump_13_32", "wave_fair")]
+tiles = [cv2.resize(t[:t.shape[0] // 2], None, fx=0.75, fy=0.75, interpolation=cv2.INTER_AREA) for t in tiles]
+cv2.imwrite("scripts/figures/compare_error_over_time.png",
+            np.concatenate([np.concatenate(tiles[:2], 1), np.concatenate(tiles[2:], 1)], 0))
+PY
+fi

@@ -41,6 +41,8 @@ class MHTConfig:
     min_separation: float = 0.5  # metric distance below which two samples are duplicates
     sample: bool = True          # False: the single-hypothesis tracker (optimiser only)
     velocity: float = 0.8        # damped constant-velocity prediction of the pool (0: none, as the paper)
+    dynamics: float = 0.0        # σ (metric units) of a Gaussian prior around each hypothesis' predicted
+                                 # pose while it is optimised (0: none, as the paper)
 
 
 @dataclass
@@ -71,6 +73,14 @@ def uncertain_directions(H: torch.Tensor, metric: torch.Tensor, ns: int):
     lam, U = torch.linalg.eigh(Hn)                                   # ascending
     ns = min(ns, H.shape[-1])
     return lam[:, :ns], (U[:, :, :ns] * s[None, :, None]).transpose(1, 2)
+
+
+def dynamics_precision(metric: torch.Tensor, free: torch.Tensor, sigma: float, n_nodes: int):
+    """(D,) precision of the dynamical prior (σ in metric units on the free columns, zero
+    elsewhere), scaled like the objective (a per-node average), or None when σ is 0."""
+    if not sigma:
+        return None
+    return torch.where(free.to(metric.device), metric / (sigma ** 2 * n_nodes), torch.zeros_like(metric))
 
 
 def prune(x: torch.Tensor, cost: torch.Tensor, k: int, metric: torch.Tensor, min_separation: float):
@@ -117,10 +127,15 @@ class MultipleHypothesisTracker:
     def step(self, pool: torch.Tensor, features, prev_pool: torch.Tensor | None = None) -> FrameResult:
         """One frame: optimise ``pool`` (k, D) on ``features``, sample, score, prune."""
         cfg, m = self.cfg, self.model
-        obj = Objective(m, self.camera, features, self.cost_cfg, x_prev=prev_pool)
+        prec = dynamics_precision(self.metric, self.free, cfg.dynamics, m.n_nodes)
+        obj = Objective(m, self.camera, features, self.cost_cfg, x_prev=prev_pool,
+                        prior_mean=None if prec is None else pool, prior_precision=prec)
         res = minimize(BodyProblem(obj), pool, self.lower, self.upper, self.metric, self.free,
                        OptimOptions(max_iter=cfg.iterations))
         x, cost = res.x, res.cost
+        if prec is not None:                     # σ's and sample scores from the image alone
+            res.H = res.H - torch.diag_embed(prec[self.free.to(prec.device)]).unsqueeze(0)
+            obj.prior_mean = obj.prior_precision = None
         best = int(torch.argmin(cost))
         ns = cfg.directions if cfg.sample else 0
         sig = x.new_zeros(x.shape[0], max(ns, 0))

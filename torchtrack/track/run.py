@@ -63,7 +63,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    seed: int = 0, video=None, camera=None, init=None, overlay=None, iterations: int = 6,
                    progress: bool = True, cost: CostConfig | None = None, velocity: float = 0.8,
                    particles: int | None = None, layers: int = 5, survival: float = 0.5, diffusion: float = 0.5,
-                   samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None) -> dict:
+                   samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
+                   flow_preset: str = "ultrafast", dynamics: float = 0.0) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -99,7 +100,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     kind = "arm" if name.startswith("arm") else "human"
     d = PAPER_DEFAULTS[kind]
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
-                    factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity)
+                    factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
+                    dynamics=dynamics)
     if method == "single":
         cfg.hypotheses = 1
     particle = method in ("condensation", "apf")
@@ -118,12 +120,13 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         tracker = ParticleTracker(m, cam, method, pcfg, cost, free=free, generator=gen)
     else:
         tracker = MultipleHypothesisTracker(m, cam, cfg, cost, free=free)
-    fcfg = FeatureConfig()
+    fcfg = FeatureConfig(flow_preset=flow_preset)
     out = {"model": m.name, "joints": m.joint_names, "frames": [], "joints3d": [], "joints2d": [],
            "parameters": {"names": m.layout.names, "values": []}, "hypotheses": [], "time_per_frame": [],
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
                         "factor": cfg.factor, "iterations": cfg.iterations, "velocity": cfg.velocity, "seed": seed,
-                        "frames": [rng.start, rng.stop], "robust": (cost or CostConfig()).robust}}
+                        "frames": [rng.start, rng.stop], "robust": (cost or CostConfig()).robust,
+                        "flow_preset": flow_preset, "dynamics": dynamics}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
     if particle:
