@@ -210,7 +210,8 @@ def cmd_track(args) -> int:
                          video=args.video, camera=args.camera, init=args.init, overlay=args.overlay,
                          iterations=args.iterations, progress=not args.quiet, velocity=args.velocity,
                          particles=args.particles, layers=args.layers, survival=args.survival,
-                         diffusion=args.diffusion, samples=args.samples, css_scale=args.css_scale)
+                         diffusion=args.diffusion, samples=args.samples, css_scale=args.css_scale,
+                         flow_preset=args.flow_preset, dynamics=args.dynamics)
     write_result(res, args.out)
     t = res["time_per_frame"]
     print(json.dumps({"result": str(args.out), "model": res["model"], "frames": len(t),
@@ -349,6 +350,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="particle diffusion sigma per frame (metric units: 0.5 = 0.05 rad, 2.5 cm)")
     p.add_argument("--samples", type=int, default=3, help="css: samples per hypothesis")
     p.add_argument("--css-scale", type=float, default=4.0, help="css: covariance inflation (std factor)")
+    p.add_argument("--flow-preset", default="ultrafast", choices=["ultrafast", "fast", "medium"],
+                   help="OpenCV DIS optical-flow preset")
+    p.add_argument("--dynamics", type=float, default=0.0,
+                   help="sigma (metric units) of a prior around each predicted pose (0: none, the paper)")
     p.add_argument("--hypotheses", type=int, help="k (paper: 7 body, 3 arm)")
     p.add_argument("--directions", type=int, help="ns (paper: 3 body, 1 arm)")
     p.add_argument("--factor", type=int, help="pf (paper: 1)")

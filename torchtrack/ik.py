@@ -203,7 +203,7 @@ LIMB_STARTS = {"shoulder": [(0.0, 0.2), (2.6, 0.0), (0.0, 2.6), (1.4, 0.0)],   #
 
 
 def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight, options,
-            pose_prior: float | None = None) -> OptimResult:
+            pose_prior: float | None = None, upright_sigma: float | None = None) -> OptimResult:
     """Three stages: (1) the root and spine on the trunk joints, so the limbs do not twist to make
     up for a wrongly turned body; (2) the limbs, from several starting configurations of each
     shoulder and hip (batched), since a 3-DOF Euler joint started hanging down cannot always reach
@@ -217,7 +217,7 @@ def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight,
     stage1 = free & (L.mask("root") | torch.tensor([n.startswith(("spine_", "neck_")) for n in L.names]))
     if stage1.any() and (trunk > 0).sum() >= 3:
         j1 = make(wv * trunk[None, :, None])
-        x0 = _fit(model, j1, x0, stage1, mirror, robust, sigma, prior_weight, options, pose_prior).x
+        x0 = _fit(model, j1, x0, stage1, mirror, robust, sigma, prior_weight, options, pose_prior, upright_sigma).x
     limbs = [(side, joint, part) for side in "lr" for joint, part in (("shoulder", ("elbow", "wrist")),
                                                                        ("hip", ("knee", "ankle")))
              if f"{side}_{joint}_flex" in L._index and free[L.index(f"{side}_{joint}_flex")]
@@ -234,7 +234,8 @@ def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight,
         starts = L.clamp(starts)
         jS = make(wv.repeat(S, 1, 1), S)
         limbs_only = free & ~stage1 if stage1.any() else free               # the trunk stays as stage 1 put it
-        xs = _fit(model, jS, starts, limbs_only, mirror, robust, sigma, prior_weight, options, pose_prior).x.view(S, B, -1)
+        xs = _fit(model, jS, starts, limbs_only, mirror, robust, sigma, prior_weight, options, pose_prior,
+                  upright_sigma).x.view(S, B, -1)
         r = jS(xs.reshape(S * B, -1))[0].view(S, B, len(idx), -1).pow(2).sum(-1)   # (S, B, J) residual²
         best = r.sum(-1).argmin(0)                                          # (B,)
         x0 = xs[best, torch.arange(B)].clone()
@@ -247,11 +248,11 @@ def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight,
             k = r[:, :, js].sum(-1).argmin(0)                              # this limb's best start
             x0[:, cols] = xs[k, torch.arange(B)][:, cols]
     j2 = make(wv)
-    return _fit(model, j2, x0, free, mirror, robust, sigma, prior_weight, options, pose_prior)
+    return _fit(model, j2, x0, free, mirror, robust, sigma, prior_weight, options, pose_prior, upright_sigma)
 
 
 def _fit(model, jacobian, x0, free, mirror, robust, sigma, prior_weight, options,
-         pose_prior: float | None = None) -> OptimResult:
+         pose_prior: float | None = None, upright_sigma: float | None = None) -> OptimResult:
     L = model.layout
     free = free_mask(model, free)
     ties = mirror_ties(model, free) if mirror else torch.zeros(0, 2, dtype=torch.long)
@@ -262,7 +263,7 @@ def _fit(model, jacobian, x0, free, mirror, robust, sigma, prior_weight, options
     upright = torch.zeros(L.dim, dtype=x0.dtype, device=x0.device)    # weak: resolves pelvis pitch vs spine
     arm = not any(n.endswith("hip_flex") for n in L.names)
     for n in ("root_pitch", "root_roll"):                               # and hips, which joints cannot see
-        upright[L.index(n)] = 1.0 / (0.3 if arm else 5.0) ** 2          # an arm's torso: upright
+        upright[L.index(n)] = 1.0 / (upright_sigma or (0.3 if arm else 5.0)) ** 2   # an arm's torso: upright
     centre = torch.zeros(L.dim, dtype=x0.dtype, device=x0.device)
     if pose_prior:
         upright = upright + L.mask("joint").to(upright) / pose_prior ** 2

@@ -66,6 +66,9 @@ class CostConfig:
         occlusion_scale, occlusion_tol: z-buffer resolution (fraction of the image) and depth
             margin (m) of the occlusion test.
         prior_weight: w_p of the soft prior box on x_i and x_d.
+        pose_sigma: σ (radians) of a weak Gaussian pull of the joint angles towards the rest pose, in
+            units of the total cost (0: none). Among poses the image cannot tell apart (a limb's
+            depth flip), it prefers the less extreme.
         weak_edge_cost: β, a candidate of weight w costs ρ(e²) + β (1 − w) ρ_out.
         assign_temperature: T (units of ν) of the soft assignment over a node's candidates.
         backing_offset: pixels outside a contour node where the pool's z-buffer is read: if
@@ -87,6 +90,7 @@ class CostConfig:
     occlusion_scale: float = 0.25
     occlusion_tol: float = 0.02
     prior_weight: float = 1.0
+    pose_sigma: float = 0.0
     weak_edge_cost: float = 1.0
     assign_temperature: float = 0.5
     backing_offset: float = 4.0
@@ -168,6 +172,7 @@ class Objective:
         self.prior_precision = None if prior_precision is None else prior_precision.to(**kw)
         s = torch.tensor(self.cfg.window ** 2, **kw)
         self.rho_out = float(self.rho(s, self.cfg.sigma_edge, self.cfg.nu).rho)
+        self._pose_prec = self._pose_mean = None
         self.prev_uv = None
         self.evaluations = 0          # hypotheses evaluated so far (a pool of B counts B), for budgets
         if x_prev is not None and features.has_flow:
@@ -184,7 +189,17 @@ class Objective:
     def prior_gradient_hessian(self, x: torch.Tensor, value: bool = False):
         """∇f_p (B, D) and the diagonal of ∇²f_p (B, D) (both terms are separable); with
         ``value`` also f_p first."""
-        f, g, h = self.model.layout.prior_box(x, self.cfg.prior_weight)
+        L = self.model.layout
+        f, g, h = L.prior_box(x, self.cfg.prior_weight)
+        if self.cfg.pose_sigma:
+            if self._pose_prec is None:
+                kw = dict(dtype=x.dtype, device=x.device)
+                self._pose_prec = L.mask("joint").to(**kw) / (self.cfg.pose_sigma ** 2 * self.model.n_nodes)
+                self._pose_mean = L.default.to(**kw)
+            d = x - self._pose_mean
+            f = f + 0.5 * (d * d * self._pose_prec).sum(-1)
+            g = g + self._pose_prec * d
+            h = h + self._pose_prec.expand_as(x)
         if self.prior_mean is not None:
             d = x - self.prior_mean
             f = f + 0.5 * (d * d * self.prior_precision).sum(-1)

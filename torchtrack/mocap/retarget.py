@@ -190,11 +190,19 @@ class Retargeted:
     cold: list[int]
 
 
-def _cold(model, frames, target, x0, free):
+UPRIGHT = None     # the pelvis's pitch and roll: the IK's weak default (σ 5 rad); a stronger one (0.5) cost
+                   # 0.2-0.3 cm of accuracy (the actors do tilt the pelvis)
+POSE_PRIOR = 1.0   # rad: a weak pull of the joint angles towards the rest pose in the per-frame fits, which
+                   # settles what the 15 joints leave free (the pelvis's pitch against the spine's and the
+                   # hips' flexion, the axial rotation of a straight limb)
+
+
+def _cold(model, frames, target, x0, free, pose_prior=None):
     B, valid, tgt, wv = _targets(model, target, len(JOINTS15), 3, None)
     make = _make(model, frames, tgt)
     opt = OptimOptions(max_iter=60, gtol=1e-10)
-    return _staged(model, list(range(len(JOINTS15))), make, wv, x0, free, True, "gaussian", 0.02, 1.0, opt)
+    return _staged(model, list(range(len(JOINTS15))), make, wv, x0, free, True, "gaussian", 0.02, 1.0, opt,
+                   pose_prior, UPRIGHT)
 
 
 def _start(model, target):
@@ -233,13 +241,13 @@ def retarget(model: BodyModel, world: np.ndarray, n_shape_frames: int = 8, progr
         make = _make(model, frames, tgt)
         cand = []
         if prev is not None:
-            w = _fit(model, make(wv), prev, free, True, "gaussian", 0.02, 1.0, warm_opt).x
+            w = _fit(model, make(wv), prev, free, True, "gaussian", 0.02, 1.0, warm_opt, POSE_PRIOR, UPRIGHT).x
             cand.append(w)
         e = [(fitted_joints(model, c) - target).norm(dim=-1).mean().item() for c in cand]
         if not cand or e[0] > 0.03 or (prev_err is not None and e[0] > 2 * prev_err + 0.005):
             x0 = _start(model, target)
             x0[:, xi] = shape
-            c = _cold(model, frames, target, x0, free).x
+            c = _cold(model, frames, target, x0, free, POSE_PRIOR).x
             cand.append(c)
             e.append((fitted_joints(model, c) - target).norm(dim=-1).mean().item())
             cold.append(t)

@@ -75,6 +75,14 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     from the same initialisation (``torchtrack compare``)."""
     if method not in METHODS:
         raise InputError(f"unknown method '{method}' (known: {', '.join(METHODS)})", None, "--method")
+    checks = [("--particles", particles is None or particles >= 1, particles), ("--layers", layers >= 1, layers),
+              ("--survival", 0 < survival < 1, survival), ("--diffusion", diffusion >= 0, diffusion),
+              ("--samples", samples >= 1, samples), ("--css-scale", css_scale > 0, css_scale),
+              ("--dynamics", dynamics >= 0, dynamics), ("--iterations", iterations >= 1, iterations),
+              ("--flow-preset", flow_preset in ("ultrafast", "fast", "medium"), flow_preset)]
+    for opt, ok, v in checks:
+        if not ok or (isinstance(v, float) and v != v):
+            raise InputError(f"invalid value {v!r}", None, opt)
     torch.manual_seed(seed)
     seq = Sequence(seq_path, video=video, camera=camera)
     cam = seq.camera
