@@ -155,3 +155,15 @@ def test_compare_cli(body_seq, tmp_path):
     r = subprocess.run([sys.executable, "-m", "torchtrack", "compare", str(body_seq), "--methods", "mht,magic",
                         "--out", str(tmp_path / "c2"), "--quiet"], capture_output=True, text=True)
     assert r.returncode == 2 and "magic" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_compare_time_budget(body_seq, tmp_path):
+    """--budget time: the particle filter gets the particles that mht's time per frame buys."""
+    from torchtrack.compare import compare
+    s = compare([body_seq], methods=("mht", "apf"), seeds=1, out=tmp_path / "c", budget="time", frames="0:2",
+                iterations=2, layers=2, progress=False)
+    rows = s["results"]["body"]
+    n = rows["apf"]["settings"]["particles"]
+    assert n >= 8
+    assert rows["apf"]["evaluations_per_frame"][0] == 2 * n + 1          # N per layer × 2 layers + the estimate
+    assert s["budget"] == "time" and (tmp_path / "c" / "body" / "apf-seed0.json").is_file()

@@ -43,6 +43,8 @@ class MHTConfig:
     velocity: float = 0.8        # damped constant-velocity prediction of the pool (0: none, as the paper)
     dynamics: float = 0.0        # σ (metric units) of a Gaussian prior around each hypothesis' predicted
                                  # pose while it is optimised (0: none, as the paper)
+    memory: float = 0.0          # λ: the estimate is the hypothesis of least λ-discounted cost along
+                                 # its lineage (0: of least cost on this frame, as the paper)
 
 
 @dataclass
@@ -124,8 +126,12 @@ class MultipleHypothesisTracker:
         self.metric = L.metric(**kw)
         self.wf = self.metric[self.free.to(model.device)]
 
-    def step(self, pool: torch.Tensor, features, prev_pool: torch.Tensor | None = None) -> FrameResult:
-        """One frame: optimise ``pool`` (k, D) on ``features``, sample, score, prune."""
+    def step(self, pool: torch.Tensor, features, prev_pool: torch.Tensor | None = None,
+             pool_score: torch.Tensor | None = None) -> FrameResult:
+        """One frame: optimise ``pool`` (k, D) on ``features``, sample, score, prune.
+
+        ``pool_score`` (k,): the pool's lineage scores (``extra["next_score"]`` of the previous
+        frame), used when ``memory`` > 0."""
         cfg, m = self.cfg, self.model
         prec = dynamics_precision(self.metric, self.free, cfg.dynamics, m.n_nodes)
         obj = Objective(m, self.camera, features, self.cost_cfg, x_prev=prev_pool,
@@ -133,17 +139,19 @@ class MultipleHypothesisTracker:
         res = minimize(BodyProblem(obj), pool, self.lower, self.upper, self.metric, self.free,
                        OptimOptions(max_iter=cfg.iterations))
         x, cost = res.x, res.cost
+        acc = cost if pool_score is None or not cfg.memory else cfg.memory * pool_score.to(cost) + cost
         if prec is not None:                     # σ's and sample scores from the image alone
             res.H = res.H - torch.diag_embed(prec[self.free.to(prec.device)]).unsqueeze(0)
             obj.prior_mean = obj.prior_precision = None
-        best = int(torch.argmin(cost))
+        best = int(torch.argmin(acc))
         ns = cfg.directions if cfg.sample else 0
         sig = x.new_zeros(x.shape[0], max(ns, 0))
         if not cfg.sample:                                               # the single-hypothesis tracker
             return FrameResult(x, cost, sig, best, x[best:best + 1].clone(), cost[[best]],
-                               {"evaluations": obj.evaluations})
+                               {"evaluations": obj.evaluations, "next_score": acc[[best]]})
         if ns == 0:                                                      # no sampling: the optima go on
-            return FrameResult(x, cost, sig, best, x.clone(), cost.clone(), {"evaluations": obj.evaluations})
+            return FrameResult(x, cost, sig, best, x.clone(), cost.clone(),
+                               {"evaluations": obj.evaluations, "next_score": acc.clone()})
         n_nodes = m.n_nodes
         lam, V = uncertain_directions(res.H * n_nodes, self.wf, ns)        # Hessian of the total cost
         sig = lam.clamp_min(1e-12).rsqrt().clamp(max=cfg.max_sigma)      # (k, ns)
@@ -156,5 +164,8 @@ class MultipleHypothesisTracker:
         samples = torch.maximum(torch.minimum(samples, self.upper), self.lower)
         scores = obj.edge_cost(samples)
         keep = prune(samples, scores, cfg.hypotheses, self.metric, cfg.min_separation)
+        k = x.shape[0]
+        parent = torch.cat([torch.arange(k), torch.arange(k).repeat_interleave(steps.shape[1] * steps.shape[2])])
         return FrameResult(x, cost, sig, best, samples[keep], scores[keep],
-                           {"samples": samples.shape[0], "evaluations": obj.evaluations})
+                           {"samples": samples.shape[0], "evaluations": obj.evaluations,
+                            "next_score": acc[parent.to(keep.device)[keep]]})

@@ -64,7 +64,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    progress: bool = True, cost: CostConfig | None = None, velocity: float = 0.8,
                    particles: int | None = None, layers: int = 5, survival: float = 0.5, diffusion: float = 0.5,
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
-                   flow_preset: str = "ultrafast", dynamics: float = 0.0) -> dict:
+                   flow_preset: str = "ultrafast", dynamics: float = 0.0, memory: float = 0.0) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -78,7 +78,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     checks = [("--particles", particles is None or particles >= 1, particles), ("--layers", layers >= 1, layers),
               ("--survival", 0 < survival < 1, survival), ("--diffusion", diffusion >= 0, diffusion),
               ("--samples", samples >= 1, samples), ("--css-scale", css_scale > 0, css_scale),
-              ("--dynamics", dynamics >= 0, dynamics), ("--iterations", iterations >= 1, iterations),
+              ("--dynamics", dynamics >= 0, dynamics), ("--memory", 0 <= memory < 1, memory), ("--iterations", iterations >= 1, iterations),
               ("--flow-preset", flow_preset in ("ultrafast", "fast", "medium"), flow_preset)]
     for opt, ok, v in checks:
         if not ok or (isinstance(v, float) and v != v):
@@ -109,7 +109,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     d = PAPER_DEFAULTS[kind]
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
-                    dynamics=dynamics)
+                    dynamics=dynamics, memory=memory)
     if method == "single":
         cfg.hypotheses = 1
     particle = method in ("condensation", "apf")
@@ -134,7 +134,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
                         "factor": cfg.factor, "iterations": cfg.iterations, "velocity": cfg.velocity, "seed": seed,
                         "frames": [rng.start, rng.stop], "robust": (cost or CostConfig()).robust,
-                        "flow_preset": flow_preset, "dynamics": dynamics}}
+                        "flow_preset": flow_preset, "dynamics": dynamics, "memory": memory}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
     if particle:
@@ -144,7 +144,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         out["settings"].pop("factor")
     out["evaluations_per_frame"] = []
     writer = None
-    prev_img, pool, prev_pool, last, velocity = None, None, None, None, None
+    prev_img, pool, prev_pool, last, velocity, pool_score = None, None, None, None, None, None
     camd = cam.to(dtype=m.dtype)
     with Progress(len(rng), f"track ({method}, k={cfg.hypotheses})", enabled=progress) as bar:
         for t, img in zip(rng, seq.frames(rng.start, rng.stop)):
@@ -174,8 +174,11 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                 pool = m.layout.clamp(pool + cfg.velocity * velocity)         # constant-velocity prediction
             if particle:
                 r = tracker.step(feats, None if last is None else last[None])
+            elif method in ("mht", "single"):
+                r = tracker.step(pool, feats, prev_pool, pool_score)
             else:
                 r = tracker.step(pool, feats, prev_pool)
+            pool_score = r.extra.get("next_score")
             out["evaluations_per_frame"].append(int(r.extra.get("evaluations", 0)))
             best = r.x[r.best]
             velocity = None if last is None else best - last
