@@ -114,7 +114,7 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
                   x0: torch.Tensor | None = None, free=("x_a",), mirror: bool = True, weights=None,
                   robust: str = "gaussian", sigma: float = 2.0, prior_weight: float = 1.0,
                   options: OptimOptions | None = None, pose_prior: float | None = None,
-                  headings: int = 4, all_starts: bool = False) -> OptimResult:
+                  headings: int = 4, all_starts: bool = False, restarts: int = 16) -> OptimResult:
     """Fit x so that the model's joints project onto 2D targets (pixels) through ``camera``.
 
     Arguments as ``fit_joints_3d``, with ``target`` (B, J, 2) or (J, 2) pixels and sigma in
@@ -123,6 +123,8 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
     directions, and keeps the best (``all_starts``: returns all of them, heading-major,
     (headings·B, D)). ``pose_prior`` σ (radians): a weak pull of the joint angles towards the
     rest pose, which picks the natural one among poses the clicks cannot tell apart.
+    ``restarts``: fits from scratch whose worst joint is off by more than 0.5 px are retried from
+    that many random perturbations of their joint angles (basin hopping, ``_hop``); 0 turns it off.
     """
     idx = _joint_index(model, joint_names)
     cam = camera.to(dtype=model.dtype, device=model.device)
@@ -156,8 +158,81 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
     if all_starts:
         return res
     best = res.cost.view(yaw_starts, B).argmin(0) * B + torch.arange(B, device=res.cost.device)
-    return OptimResult(res.x[best], res.cost[best], res.g[best], res.H[best], res.iterations[best], res.status[best],
-                       res.lam[best], res.free)
+    res = OptimResult(res.x[best], res.cost[best], res.g[best], res.H[best], res.iterations[best], res.status[best],
+                      res.lam[best], res.free)
+    for rnd in range(2):                                                   # two rounds of basin hopping
+        res = _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prior_weight, options,
+                   pose_prior, restarts, seed=rnd)
+    return res
+
+
+def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prior_weight, options, pose_prior,
+         restarts: int, tol: float = 0.5, spread: float = 0.35, seed: int = 0) -> OptimResult:
+    """Basin hopping for the 2D fits that stop in a local minimum (a joint off by more than
+    ``tol`` px): ``restarts`` random perturbations of their joint angles and the root's rotation (σ = ``spread`` rad for
+    half of them, 2.5 × that for the others), all refitted in one batch; a restart replaces a fit
+    whose worst joint it improves."""
+    def worst(x, t, v):
+        return ((cam.project(_joint_jacobian(model, x, idx)[0])[0] - t).norm(dim=-1) * v).amax(1)
+
+    if not restarts:
+        return res
+    e = worst(res.x, tgt, valid)
+    bad = torch.nonzero(e > tol).flatten()
+    if not len(bad):
+        return res
+    L = model.layout
+    n = len(bad)
+    g = torch.Generator().manual_seed(seed)
+    t = tgt[bad].repeat(restarts, 1, 1)
+    v = valid[bad].repeat(restarts, 1)
+    w = wv[bad].repeat(restarts, 1, 1)
+    x0 = res.x[bad].repeat(restarts, 1)                                    # restart-major
+    rot = torch.tensor([n in ("root_yaw", "root_pitch", "root_roll") for n in L.names])
+    jm = ((L.mask("joint") | rot) & free_mask(model, free)).to(x0)
+    # half the restarts near the fit, half further away
+    sp = torch.where(torch.arange(restarts * n, device=x0.device) < (restarts // 2) * n, spread, 2.5 * spread)
+    x0 = L.clamp(x0 + sp.to(x0)[:, None] * torch.randn(x0.shape, generator=g, dtype=x0.dtype).to(x0.device) * jm)
+
+    def jac(x):
+        j, J = _joint_jacobian(model, x, idx)
+        uv, _ = cam.project(j)
+        A = cam.project_jacobian(j)
+        r = ((uv - t) * w).reshape(x.shape[0], -1)
+        return r, ((A @ J) * w.unsqueeze(-1)).reshape(x.shape[0], -1, model.dim)
+
+    r2 = _fit(model, jac, x0, free, mirror, robust, sigma, prior_weight, options, pose_prior)
+    e2 = worst(r2.x, t, v).view(restarts, n)
+    k = e2.argmin(0)
+    better = e2[k, torch.arange(n)] < e[bad]
+    pick = (k * n + torch.arange(n))[better]
+    rows = bad[better]
+    res.x[rows] = r2.x[pick]
+    res.cost[rows] = r2.cost[pick]
+    return res
+    e = error(res.x)
+    bad = torch.nonzero(e > tol).flatten()
+    if not len(bad):
+        return res
+    L = model.layout
+    g = torch.Generator().manual_seed(seed)
+    n = len(bad)
+    x0 = res.x[bad].repeat(restarts, 1)                                    # restart-major
+    jm = L.mask("joint").to(x0) * free_mask(model, free).to(x0)
+    x0 = L.clamp(x0 + spread * torch.randn(x0.shape, generator=g, dtype=x0.dtype).to(x0.device) * jm)
+    sub = make(wv[bad].repeat(restarts, 1, 1), 1)
+    # ``make`` binds the full batch's targets: restrict them to the failing rows
+    r2 = _fit(model, _rows(sub, make, wv, bad, restarts), x0, free, mirror, robust, sigma, prior_weight, options,
+              pose_prior)
+    e2 = error_rows(error, r2.x, bad, restarts, res.x.shape[0])
+    e2 = e2.view(restarts, n)
+    k = e2.argmin(0)
+    better = e2[k, torch.arange(n)] < e[bad]
+    pick = k * n + torch.arange(n)
+    rows = bad[better]
+    res.x[rows] = r2.x[pick[better]]
+    res.cost[rows] = r2.cost[pick[better]]
+    return res
 
 
 TRUNK = ("pelvis", "thorax", "head", "l_shoulder", "r_shoulder", "l_hip", "r_hip")
