@@ -169,9 +169,9 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
 def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prior_weight, options, pose_prior,
          restarts: int, tol: float = 0.5, spread: float = 0.35, seed: int = 0) -> OptimResult:
     """Basin hopping for the 2D fits that stop in a local minimum (a joint off by more than
-    ``tol`` px): ``restarts`` random perturbations of their joint angles and the root's rotation (σ = ``spread`` rad for
-    half of them, 2.5 × that for the others), all refitted in one batch; a restart replaces a fit
-    whose worst joint it improves."""
+    ``tol`` px): ``restarts`` random perturbations of their joint angles and the root's rotation
+    (σ = ``spread`` rad for half of them, 2.5 × that for the others), all refitted in one batch; a
+    restart replaces a fit whose worst joint it improves."""
     def worst(x, t, v):
         return ((cam.project(_joint_jacobian(model, x, idx)[0])[0] - t).norm(dim=-1) * v).amax(1)
 
@@ -188,7 +188,7 @@ def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prio
     v = valid[bad].repeat(restarts, 1)
     w = wv[bad].repeat(restarts, 1, 1)
     x0 = res.x[bad].repeat(restarts, 1)                                    # restart-major
-    rot = torch.tensor([n in ("root_yaw", "root_pitch", "root_roll") for n in L.names])
+    rot = torch.tensor([p in ("root_yaw", "root_pitch", "root_roll") for p in L.names])
     jm = ((L.mask("joint") | rot) & free_mask(model, free)).to(x0)
     # half the restarts near the fit, half further away
     sp = torch.where(torch.arange(restarts * n, device=x0.device) < (restarts // 2) * n, spread, 2.5 * spread)
@@ -210,10 +210,6 @@ def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prio
     res.x[rows] = r2.x[pick]
     res.cost[rows] = r2.cost[pick]
     return res
-    e = error(res.x)
-    bad = torch.nonzero(e > tol).flatten()
-    if not len(bad):
-        return res
     L = model.layout
     g = torch.Generator().manual_seed(seed)
     n = len(bad)
