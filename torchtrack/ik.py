@@ -210,26 +210,6 @@ def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prio
     res.x[rows] = r2.x[pick]
     res.cost[rows] = r2.cost[pick]
     return res
-    L = model.layout
-    g = torch.Generator().manual_seed(seed)
-    n = len(bad)
-    x0 = res.x[bad].repeat(restarts, 1)                                    # restart-major
-    jm = L.mask("joint").to(x0) * free_mask(model, free).to(x0)
-    x0 = L.clamp(x0 + spread * torch.randn(x0.shape, generator=g, dtype=x0.dtype).to(x0.device) * jm)
-    sub = make(wv[bad].repeat(restarts, 1, 1), 1)
-    # ``make`` binds the full batch's targets: restrict them to the failing rows
-    r2 = _fit(model, _rows(sub, make, wv, bad, restarts), x0, free, mirror, robust, sigma, prior_weight, options,
-              pose_prior)
-    e2 = error_rows(error, r2.x, bad, restarts, res.x.shape[0])
-    e2 = e2.view(restarts, n)
-    k = e2.argmin(0)
-    better = e2[k, torch.arange(n)] < e[bad]
-    pick = k * n + torch.arange(n)
-    rows = bad[better]
-    res.x[rows] = r2.x[pick[better]]
-    res.cost[rows] = r2.cost[pick[better]]
-    return res
-
 
 TRUNK = ("pelvis", "thorax", "head", "l_shoulder", "r_shoulder", "l_hip", "r_hip")
 
