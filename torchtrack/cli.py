@@ -211,7 +211,8 @@ def cmd_track(args) -> int:
                          iterations=args.iterations, progress=not args.quiet, velocity=args.velocity,
                          particles=args.particles, layers=args.layers, survival=args.survival,
                          diffusion=args.diffusion, samples=args.samples, css_scale=args.css_scale,
-                         flow_preset=args.flow_preset, dynamics=args.dynamics, memory=args.memory)
+                         flow_preset=args.flow_preset, dynamics=args.dynamics, memory=args.memory,
+                         pf_start=args.pf_start)
     write_result(res, args.out)
     t = res["time_per_frame"]
     print(json.dumps({"result": str(args.out), "model": res["model"], "frames": len(t),
@@ -348,6 +349,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--survival", type=float, default=0.5, help="apf: survival rate alpha per layer")
     p.add_argument("--diffusion", type=float, default=0.5,
                    help="particle diffusion sigma per frame (metric units: 0.5 = 0.05 rad, 2.5 cm)")
+    p.add_argument("--pf-start", default="best", choices=["best", "pool"],
+                   help="particles start as copies of the initial pool's best hypothesis, or of all its members")
     p.add_argument("--samples", type=int, default=3, help="css: samples per hypothesis")
     p.add_argument("--css-scale", type=float, default=4.0, help="css: covariance inflation (std factor)")
     p.add_argument("--flow-preset", default="ultrafast", choices=["ultrafast", "fast", "medium"],

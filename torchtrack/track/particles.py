@@ -146,7 +146,8 @@ class PFConfig:
     particles: N (per layer for the annealed filter); layers: M; survival: α;
     diffusion: σ_0 in metric units (1 ≈ 0.1 rad or 5 cm); temperature: CONDENSATION's T in
     exp(−f/T), f the total cost (the objective × nodes, a negative log-likelihood);
-    hypotheses: how many of the best particles each frame reports."""
+    hypotheses: how many of the best particles each frame reports; start: ``best`` (every
+    particle a copy of the initial pool's best hypothesis) or ``pool`` (its members in turn)."""
 
     particles: int = 200
     layers: int = 5
@@ -154,6 +155,7 @@ class PFConfig:
     diffusion: float = 0.5
     temperature: float = 1.0
     hypotheses: int = 7
+    start: str = "best"
 
 
 class ParticleTracker:
@@ -182,9 +184,12 @@ class ParticleTracker:
         self.state: PFState | None = None
 
     def start(self, pool: torch.Tensor) -> None:
-        """Particles from the initial pool (k, D): replicated in turn, weights equal."""
+        """Particles from the initial pool (k, D), weights equal: all copies of its best
+        hypothesis (``PFConfig.start = "best"``, as the HumanEva baseline starts from one pose), or
+        its members in turn (``"pool"``: the depth-flipped alternatives too)."""
         n = self.cfg.particles
-        idx = torch.arange(n, device=pool.device) % pool.shape[0]
+        k = 1 if self.cfg.start == "best" else pool.shape[0]
+        idx = torch.arange(n, device=pool.device) % k
         x = pool[idx].clone()
         self.state = PFState(x, torch.zeros(n, dtype=x.dtype, device=x.device))
 

@@ -64,7 +64,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    progress: bool = True, cost: CostConfig | None = None, velocity: float = 0.8,
                    particles: int | None = None, layers: int = 5, survival: float = 0.5, diffusion: float = 0.5,
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
-                   flow_preset: str = "ultrafast", dynamics: float = 0.0, memory: float = 0.0) -> dict:
+                   flow_preset: str = "ultrafast", dynamics: float = 0.0, memory: float = 0.0,
+                   pf_start: str = "best") -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -79,7 +80,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--survival", 0 < survival < 1, survival), ("--diffusion", diffusion >= 0, diffusion),
               ("--samples", samples >= 1, samples), ("--css-scale", css_scale > 0, css_scale),
               ("--dynamics", dynamics >= 0, dynamics), ("--memory", 0 <= memory < 1, memory), ("--iterations", iterations >= 1, iterations),
-              ("--flow-preset", flow_preset in ("ultrafast", "fast", "medium"), flow_preset)]
+              ("--flow-preset", flow_preset in ("ultrafast", "fast", "medium"), flow_preset),
+              ("--pf-start", pf_start in ("best", "pool"), pf_start)]
     for opt, ok, v in checks:
         if not ok or (isinstance(v, float) and v != v):
             raise InputError(f"invalid value {v!r}", None, opt)
@@ -124,7 +126,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                                                             iterations=iterations), cost, free=free, generator=gen)
     elif particle:
         pcfg = PFConfig(particles=particles or 200, layers=layers, survival=survival, diffusion=diffusion,
-                        hypotheses=cfg.hypotheses)
+                        hypotheses=cfg.hypotheses, start=pf_start)
         tracker = ParticleTracker(m, cam, method, pcfg, cost, free=free, generator=gen)
     else:
         tracker = MultipleHypothesisTracker(m, cam, cfg, cost, free=free)
@@ -139,7 +141,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         out["settings"].update(samples=samples, css_scale=css_scale)
     if particle:
         out["settings"].update(particles=pcfg.particles, layers=layers if method == "apf" else 1,
-                               survival=survival, diffusion=diffusion, velocity=0.0)
+                               survival=survival, diffusion=diffusion, velocity=0.0, start=pf_start)
         out["settings"].pop("directions")
         out["settings"].pop("factor")
     out["evaluations_per_frame"] = []
