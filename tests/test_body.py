@@ -139,3 +139,12 @@ def test_layout_helpers(human64):
         L.index("nope")
     d = L.to_dict()
     assert d["dim"] == L.dim and len(d["parameters"]) == L.dim
+
+
+def test_dtype_mismatch_is_a_clear_error():
+    m = BodyModel("arm")                                   # float32
+    x = m.layout.vector(batch=1, dtype=torch.float64)
+    with pytest.raises(ValueError, match="float64.*float32"):
+        m.joints(x)
+    with pytest.raises(ValueError, match="float64.*float32"):
+        m(x)

@@ -190,10 +190,17 @@ class BodyModel:
             x = x.unsqueeze(0)
         if x.ndim != 2 or x.shape[1] != self.dim:
             raise ValueError(f"x must have shape (B, {self.dim}), got {tuple(x.shape)}")
+        self._check_kind(x)
         return x
+
+    def _check_kind(self, x: torch.Tensor) -> None:
+        if x.dtype != self.dtype or x.device.type != torch.device(self.device).type:
+            raise ValueError(f"x is {x.dtype} on {x.device} but the {self.name} model is {self.dtype} on "
+                             f"{self.device}: build BodyModel(..., dtype=, device=) to match, or convert x")
 
     def frames(self, x: torch.Tensor) -> torch.Tensor:
         """All chain frames, (F, B, 4, 4), for x: (B, D)."""
+        self._check_kind(x)
         q = x[:, self._pk_cols]
         return self.chain.forward_kinematics_tensor(q, analytical_grad=False)
 
