@@ -10,7 +10,8 @@ Budgets (``--budget``): ``evaluations`` gives every method the cost evaluations 
 mht used on that sequence (condensation: that many particles; apf: that many over its layers;
 css: the samples per hypothesis that come closest); ``time`` gives every method mht's wall time
 per frame, through a timing of the cost at two pool sizes on the sequence's second frame
-(particles = what that time buys; css samples likewise). ``--sweep 0.5,1,2`` runs each budget
+(particles = what that time buys; css keeps its evaluation budget: its evaluations are
+linearised, as most of mht's are, so equal evaluations are about equal time). ``--sweep 0.5,1,2`` runs each budget
 multiplied by those factors (mht: k scaled) for the accuracy-against-time plot.
 
 Writes ``OUT/<sequence>/<method>-seed<k>.json`` (``track``'s result.json), sweep runs under
@@ -35,7 +36,7 @@ DETERMINISTIC = ("mht", "single")
 METRICS = ("mpjpe_mm", "pa_mpjpe_mm", "error_2d_px", "frames_under_10px", "time_per_frame_s", "evaluations_per_frame")
 
 
-def _time_per_eval(seq, frames, cache, seed):
+def _time_per_eval(seq, cache, seed):
     """(a, b): seconds of one cost call of B hypotheses ≈ a + b B, on the sequence's second frame."""
     import torch
 
@@ -44,8 +45,7 @@ def _time_per_eval(seq, frames, cache, seed):
     from .image import FeatureConfig, compute_features
     from .model import BodyModel
     s = Sequence(seq)
-    start = frames.start if frames else 0
-    i0, i1 = s.frame(start), s.frame(min(start + 1, len(s) - 1))
+    i0, i1 = s.frame(0), s.frame(min(1, len(s) - 1))
     f = compute_features(i1, i0, FeatureConfig())
     pool = next(iter(cache.values()))[0] if cache else None
     m = BodyModel("human")
@@ -73,13 +73,11 @@ def _settings(method, factor, budget, ref, k, iters, layers, time_model):
     if method == "single":
         return {}
     E = ref["evaluations"] * factor
-    if budget == "time":
-        a, b = time_model
-        per_call = ref["time"] * factor
     if method in ("condensation", "apf"):
         calls = layers if method == "apf" else 1
         if budget == "time":
-            n = (per_call / calls - a) / b
+            a, b = time_model
+            n = (ref["time"] * factor / calls - a) / b
         elif budget == "evaluations":
             n = E / calls
         else:
@@ -88,13 +86,9 @@ def _settings(method, factor, budget, ref, k, iters, layers, time_model):
     if method == "css":
         if budget is None:
             return {"samples": max(1, int(round(3 * factor)))}
-        if budget == "time":
-            # css spends about as much per sample as mht per hypothesis of its pool
-            share = ref["time"] * factor / max(ref["time_pool"], 1e-9)
-            s = (share - 1.0) * (iters + 1) / 4.0
-        else:
-            s = (E - k * (iters + 1)) / (k * 4.0)
-        return {"samples": max(1, int(round(s)))}
+        # css's evaluations are linearised, as most of mht's are: equal evaluations ≈ equal time
+        # (k (iterations + 1) for the pool, 4 per sample: 3 iterations + the start)
+        return {"samples": max(1, int(round((E - k * (iters + 1)) / (k * 4.0))))}
     raise ValueError(method)
 
 
@@ -115,7 +109,7 @@ def compare(sequences, methods=("mht", "single", "css", "condensation", "apf"), 
         if not (s / "gt.json").is_file():
             raise InputError("compare needs ground truth: no gt.json", s / "gt.json")
     sweep = sorted(set([1.0] + [float(f) for f in sweep]))
-    rows, curves, budget_points = {}, {}, {}
+    rows, budget_points = {}, {}
     for s in seqs:
         gt = load_gt(s / "gt.json")
         name = s.name
@@ -133,10 +127,8 @@ def compare(sequences, methods=("mht", "single", "css", "condensation", "apf"), 
                 if factor != 1.0 and method == "single":
                     continue
                 if budget == "time" and time_model is None and method not in DETERMINISTIC:
-                    time_model = _time_per_eval(s, None, cache, 0)
-                kw = _settings(method, factor, budget, ref, k, iterations, layers, time_model) if \
-                    method not in DETERMINISTIC and budget else _settings(method, factor, None, ref, k, iterations,
-                                                                          layers, time_model)
+                    time_model = _time_per_eval(s, cache, 0)
+                kw = _settings(method, factor, budget, ref, k, iterations, layers, time_model)
                 results = []
                 for seed in range(seeds if method not in DETERMINISTIC else 1):
                     res = track_sequence(s, method=method, frames=frames, seed=seed, progress=progress,
@@ -153,15 +145,11 @@ def compare(sequences, methods=("mht", "single", "css", "condensation", "apf"), 
                 stats["settings"] = kw
                 runs[(method, factor)] = (stats, results)
                 if method == "mht" and factor == 1.0:
-                    pool_t = _pool_time(results[0][1])
-                    ref = {"evaluations": stats["evaluations_per_frame"][0], "time": stats["time_per_frame_s"][0],
-                           "time_pool": pool_t}
+                    ref = {"evaluations": stats["evaluations_per_frame"][0], "time": stats["time_per_frame_s"][0]}
                 if method in methods:
                     budget_points.setdefault(method, []).append(
                         (stats["time_per_frame_s"][0], stats["mpjpe_mm"][0], stats["error_2d_px"][0], factor))
         rows[name] = {m: runs[(m, 1.0)][0] for m in methods}
-        curves[name] = {m: np.mean([ev["per_frame"]["error_2d_px"] for _, _, ev in runs[(m, 1.0)][1]], 0)
-                        for m in methods}
         _plot_over_time(d / "error_over_time.png", name, runs, methods)
     summary = {"sequences": [str(s) for s in seqs], "methods": list(methods), "seeds": seeds, "budget": budget,
                "sweep": sweep, "frames": frames, "results": rows,
@@ -175,11 +163,6 @@ def compare(sequences, methods=("mht", "single", "css", "condensation", "apf"), 
     (out / "summary.md").write_text(_markdown(summary))
     _plot_budget(out / "accuracy_vs_time.png", budget_points)
     return summary
-
-
-def _pool_time(res) -> float:
-    t = res["time_per_frame"]
-    return float(np.mean(t[1:] if len(t) > 1 else t))
 
 
 def _stats(pairs) -> dict:

@@ -60,13 +60,35 @@ def free_mask(model: BodyModel, free) -> torch.Tensor:
     return model.layout.mask(*free)
 
 
-def _joint_jacobian(model: BodyModel, x: torch.Tensor, idx: list[int]):
-    """Joints (B, J, 3) and their Jacobian (B, J, 3, D)."""
+def _joint_jacobian(model: BodyModel, x: torch.Tensor, idx: list[int] | None = None,
+                    frames: torch.Tensor | None = None):
+    """Joints (B, J, 3) and their Jacobian (B, J, 3, D): of the model's joints ``idx``, or of
+    chain frames ``frames`` (indices into the pytorch-kinematics frames)."""
     T = model.frames(x)
-    frames = model._joint_frame[idx]
+    frames = model._joint_frame[idx] if frames is None else frames
     S = model._spatial_jacobian(T, frames)                               # (B, J, 6, Dk)
     J = model._to_columns(S[..., :3, :], None)                           # (B, J, 3, D)
     return T[frames, :, :3, 3].transpose(0, 1), J
+
+
+def _jacobian_3d(model, idx, t, w, frames=None):
+    """Residuals (j − t)·w flattened (B, 3J) and their Jacobian (B, 3J, D) of 3D targets t."""
+    def jac(x):
+        j, J = _joint_jacobian(model, x, idx, frames)
+        r = ((j - t) * w).reshape(x.shape[0], -1)
+        return r, (J * w.unsqueeze(-1)).reshape(x.shape[0], -1, model.dim)
+    return jac
+
+
+def _jacobian_2d(model, cam, idx, t, w):
+    """Residuals (π(j) − t)·w flattened (B, 2J) and their Jacobian (B, 2J, D) of 2D targets t."""
+    def jac(x):
+        j, J = _joint_jacobian(model, x, idx)
+        uv, _ = cam.project(j)
+        A = cam.project_jacobian(j)                                        # (B, J, 2, 3)
+        r = ((uv - t) * w).reshape(x.shape[0], -1)
+        return r, ((A @ J) * w.unsqueeze(-1)).reshape(x.shape[0], -1, model.dim)
+    return jac
 
 
 def fit_joints_3d(model: BodyModel, target: torch.Tensor, joint_names: Sequence[str] | None = None,
@@ -99,13 +121,7 @@ def fit_joints_3d(model: BodyModel, target: torch.Tensor, joint_names: Sequence[
     x0 = torch.atleast_2d(torch.as_tensor(x0, dtype=model.dtype, device=model.device)).expand(B, -1).clone()
 
     def make(wts, reps=1):
-        t = tgt.repeat(reps, 1, 1)
-
-        def jac(x):
-            j, J = _joint_jacobian(model, x, idx)
-            r = ((j - t) * wts).reshape(x.shape[0], -1)
-            return r, (J * wts.unsqueeze(-1)).reshape(x.shape[0], -1, model.dim)
-        return jac
+        return _jacobian_3d(model, idx, tgt.repeat(reps, 1, 1), wts)
 
     return _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight, options)
 
@@ -136,15 +152,7 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
     x0 = torch.atleast_2d(torch.as_tensor(x0, dtype=model.dtype, device=model.device)).expand(B, -1).clone()
 
     def make(wts, reps=1):
-        t = tgt.repeat(reps, 1, 1)
-
-        def jac(x):
-            j, J = _joint_jacobian(model, x, idx)
-            uv, _ = cam.project(j)
-            A = cam.project_jacobian(j)                                    # (B, J, 2, 3)
-            r = ((uv - t) * wts).reshape(x.shape[0], -1)
-            return r, ((A @ J) * wts.unsqueeze(-1)).reshape(x.shape[0], -1, model.dim)
-        return jac
+        return _jacobian_2d(model, cam, idx, tgt.repeat(reps, 1, 1), wts)
 
     if yaw_starts == 1:
         return _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight, options, pose_prior)
@@ -194,14 +202,7 @@ def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prio
     sp = torch.where(torch.arange(restarts * n, device=x0.device) < (restarts // 2) * n, spread, 2.5 * spread)
     x0 = L.clamp(x0 + sp.to(x0)[:, None] * torch.randn(x0.shape, generator=g, dtype=x0.dtype).to(x0.device) * jm)
 
-    def jac(x):
-        j, J = _joint_jacobian(model, x, idx)
-        uv, _ = cam.project(j)
-        A = cam.project_jacobian(j)
-        r = ((uv - t) * w).reshape(x.shape[0], -1)
-        return r, ((A @ J) * w.unsqueeze(-1)).reshape(x.shape[0], -1, model.dim)
-
-    r2 = _fit(model, jac, x0, free, mirror, robust, sigma, prior_weight, options, pose_prior)
+    r2 = _fit(model, _jacobian_2d(model, cam, idx, t, w), x0, free, mirror, robust, sigma, prior_weight, options, pose_prior)
     e2 = worst(r2.x, t, v).view(restarts, n)
     k = e2.argmin(0)
     better = e2[k, torch.arange(n)] < e[bad]

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from ..errors import InputError
-from ..ik import _staged, _fit, _targets
+from ..ik import _fit, _jacobian_3d, _staged, _targets
 from ..model import JOINTS15, BodyModel
 from ..optim import OptimOptions
 from .bvh import Motion
@@ -160,16 +160,7 @@ def _make(model: BodyModel, frames: list[int], tgt: torch.Tensor):
     fidx = torch.tensor(frames, dtype=torch.long, device=model.device)
 
     def make(wts, reps=1):
-        t = tgt.repeat(reps, 1, 1)
-
-        def jac(x):
-            T = model.frames(x)
-            S = model._spatial_jacobian(T, fidx)
-            J = model._to_columns(S[..., :3, :], None)
-            j = T[fidx, :, :3, 3].transpose(0, 1)
-            r = ((j - t) * wts).reshape(x.shape[0], -1)
-            return r, (J * wts.unsqueeze(-1)).reshape(x.shape[0], -1, model.dim)
-        return jac
+        return _jacobian_3d(model, None, tgt.repeat(reps, 1, 1), wts, fidx)
     return make
 
 
@@ -239,22 +230,22 @@ def retarget(model: BodyModel, world: np.ndarray, n_shape_frames: int = 8, progr
         target = tgt_all[t:t + 1]
         B, valid, tgt, wv = _targets(model, target, len(JOINTS15), 3, None)
         make = _make(model, frames, tgt)
-        cand = []
+        cand, err = [], []                                   # candidate poses and their per-joint errors
+
+        def add(c):
+            cand.append(c)
+            err.append((fitted_joints(model, c) - target).norm(dim=-1)[0].double().cpu().numpy())
         if prev is not None:
-            w = _fit(model, make(wv), prev, free, True, "gaussian", 0.02, 1.0, warm_opt, POSE_PRIOR, UPRIGHT).x
-            cand.append(w)
-        e = [(fitted_joints(model, c) - target).norm(dim=-1).mean().item() for c in cand]
-        if not cand or e[0] > 0.03 or (prev_err is not None and e[0] > 2 * prev_err + 0.005):
+            add(_fit(model, make(wv), prev, free, True, "gaussian", 0.02, 1.0, warm_opt, POSE_PRIOR, UPRIGHT).x)
+        if not cand or err[0].mean() > 0.03 or (prev_err is not None and err[0].mean() > 2 * prev_err + 0.005):
             x0 = _start(model, target)
             x0[:, xi] = shape
-            c = _cold(model, frames, target, x0, free, POSE_PRIOR).x
-            cand.append(c)
-            e.append((fitted_joints(model, c) - target).norm(dim=-1).mean().item())
+            add(_cold(model, frames, target, x0, free, POSE_PRIOR).x)
             cold.append(t)
-        k = int(np.argmin(e))
-        prev, prev_err = cand[k], e[k]
+        k = int(np.argmin([e.mean() for e in err]))
+        prev, prev_err = cand[k], float(err[k].mean())
         poses.append(prev[0])
-        errors.append((fitted_joints(model, prev) - target).norm(dim=-1)[0].double().cpu().numpy())
+        errors.append(err[k])
         if progress is not None:
             progress.update()
     return Retargeted(torch.stack(poses), np.stack(errors), cold)

@@ -164,8 +164,8 @@ class MultipleHypothesisTracker:
         samples = torch.maximum(torch.minimum(samples, self.upper), self.lower)
         scores = obj.edge_cost(samples)
         keep = prune(samples, scores, cfg.hypotheses, self.metric, cfg.min_separation)
-        k = x.shape[0]
-        parent = torch.cat([torch.arange(k), torch.arange(k).repeat_interleave(steps.shape[1] * steps.shape[2])])
+        own = torch.arange(x.shape[0], device=x.device)
+        parent = torch.cat([own, own.repeat_interleave(steps.shape[1] * steps.shape[2])])    # of each sample row
         return FrameResult(x, cost, sig, best, samples[keep], scores[keep],
                            {"samples": samples.shape[0], "evaluations": obj.evaluations,
-                            "next_score": acc[parent.to(keep.device)[keep]]})
+                            "next_score": acc[parent[keep]]})

@@ -38,16 +38,29 @@ from .hypotheses import FrameResult, prune, uncertain_directions
 
 
 # ----------------------------------------------------------------------------- generic filters
+def _finite(logw: torch.Tensor) -> torch.Tensor:
+    """Log-weights with NaN and ±inf (a non-finite cost) turned into −inf (weight zero)."""
+    return torch.where(torch.isfinite(logw), logw, torch.full_like(logw, -math.inf))
+
+
+def _normalised(logw: torch.Tensor) -> torch.Tensor:
+    """w̃ from log-weights (N,); uniform when every weight is zero."""
+    w = torch.softmax(_finite(logw), 0)
+    return torch.where(torch.isfinite(w).all(), w, torch.full_like(w, 1.0 / w.numel()))
+
+
+def _randn(shape, like: torch.Tensor, generator=None, uniform: bool = False) -> torch.Tensor:
+    """Random numbers like ``like`` (dtype, device), drawn on the generator's device."""
+    dev = like.device if generator is None else generator.device
+    f = torch.rand if uniform else torch.randn
+    return f(shape, generator=generator, dtype=like.dtype, device=dev).to(like.device)
+
+
 def systematic_resample(logw: torch.Tensor, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
     """Indices (n,) drawn by systematic resampling from log-weights (N,)."""
-    w = torch.softmax(torch.where(torch.isfinite(logw), logw, torch.full_like(logw, -math.inf)), 0)
-    if not torch.isfinite(w).all():
-        w = torch.full_like(logw, 1.0 / logw.numel())
-    c = torch.cumsum(w, 0)
+    c = torch.cumsum(_normalised(logw), 0)
     c[-1] = 1.0
-    u0 = torch.rand((), generator=generator, dtype=logw.dtype,
-                    device=logw.device if generator is None else generator.device).to(logw.device)
-    u = (u0 + torch.arange(n, dtype=logw.dtype, device=logw.device)) / n
+    u = (_randn((), logw, generator, uniform=True) + torch.arange(n, dtype=logw.dtype, device=logw.device)) / n
     return torch.searchsorted(c, u).clamp_max(logw.numel() - 1)
 
 
@@ -60,37 +73,39 @@ def reflect_clamp(x: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor) -> 
 
 def diffuse(x: torch.Tensor, sigma: torch.Tensor, lower, upper, generator=None) -> torch.Tensor:
     """x + N(0, diag σ²) (σ: (D,) or (N, D)), kept within the bounds."""
-    noise = torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device if generator is None
-                        else generator.device).to(x.device)
-    return reflect_clamp(x + noise * sigma, lower, upper)
+    return reflect_clamp(x + _randn(x.shape, x, generator) * sigma, lower, upper)
 
 
 def weighted_mean(x: torch.Tensor, logw: torch.Tensor) -> torch.Tensor:
     """(D,) Σ w̃ x over particles x (N, D)."""
-    w = torch.softmax(logw, 0)
-    return (w[:, None] * x).sum(0)
+    return (_normalised(logw)[:, None] * x).sum(0)
 
 
 def survival_rate(logw: torch.Tensor) -> torch.Tensor:
     """α = 1 / (N Σ w̃²): the effective sample size over N."""
-    w = torch.softmax(logw, 0)
-    return 1.0 / (logw.numel() * (w * w).sum())
+    w = _normalised(logw)
+    return 1.0 / (logw.numel() * (w * w).sum(-1))
 
 
-def anneal_beta(f: torch.Tensor, alpha: float, iters: int = 40) -> float:
-    """β such that weights exp(−β f) have survival rate ``alpha`` (bisection on log β)."""
-    f = torch.where(torch.isfinite(f), f, torch.full_like(f, float(f[torch.isfinite(f)].max()) if
-                                                          torch.isfinite(f).any() else 0.0))
+def anneal_beta(f: torch.Tensor, alpha: float, passes: int = 3, points: int = 33) -> float:
+    """β such that weights exp(−β f) have survival rate ``alpha``. The survival rate falls as β
+    grows: a grid of log β over [−30, 30] is evaluated at once and narrowed around the crossing
+    ``passes`` times (three host reads in all, not one per bisection step)."""
+    fin = torch.isfinite(f)
+    if not bool(fin.any()):
+        return 1.0
+    f = torch.where(fin, f, f[fin].max())
     f = f - f.min()
     if float(f.max()) <= 0:
         return 1.0
-    lo, hi = -30.0, 30.0                                   # log β
-    for _ in range(iters):
-        mid = 0.5 * (lo + hi)
-        if float(survival_rate(-math.exp(mid) * f)) > alpha:
-            lo = mid
-        else:
-            hi = mid
+    lo, hi = -30.0, 30.0                                    # log β
+    for _ in range(passes):
+        grid = torch.linspace(lo, hi, points, dtype=f.dtype, device=f.device)
+        w = torch.softmax(-grid.exp()[:, None] * f[None], 1)                    # (points, N)
+        alive = 1.0 / (f.numel() * (w * w).sum(1)) > alpha                      # True, then False
+        i = int(alive.sum()) - 1                                                # last grid point above α
+        step = (hi - lo) / (points - 1)
+        lo, hi = (lo + i * step, lo + (i + 1) * step) if i >= 0 else (lo - step, lo)
     return math.exp(0.5 * (lo + hi))
 
 
@@ -111,9 +126,8 @@ def condensation_step(state: PFState, cost, sigma, lower, upper, temperature: fl
     idx = systematic_resample(state.logw, n, generator)
     x = diffuse(state.x[idx], sigma, lower, upper, generator)
     f = cost(x)
-    logw = -f / temperature
-    logw = torch.where(torch.isfinite(logw), logw, torch.full_like(logw, -math.inf))
-    return PFState(x, logw), weighted_mean(x, torch.where(torch.isfinite(logw), logw, torch.full_like(logw, -1e30))), f
+    logw = _finite(-f / temperature)
+    return PFState(x, logw), weighted_mean(x, logw), f
 
 
 def annealed_step(state: PFState, cost, sigma, lower, upper, layers: int = 5, alpha: float = 0.5,
@@ -130,12 +144,10 @@ def annealed_step(state: PFState, cost, sigma, lower, upper, layers: int = 5, al
         s = sigma * (alpha ** (0.5 * k))
         x = diffuse(x[idx], s, lower, upper, generator)
         f = cost(x)
-        fin = torch.isfinite(f)
         beta = anneal_beta(f, alpha)
         betas.append(beta)
-        logw = torch.where(fin, -beta * (f - f[fin].min() if fin.any() else f), torch.full_like(f, -math.inf))
-    est = weighted_mean(x, torch.where(torch.isfinite(logw), logw, torch.full_like(logw, -1e30)))
-    return PFState(x, logw), est, f, betas
+        logw = _finite(-beta * f)                       # softmax is shift-invariant: no need to subtract min f
+    return PFState(x, logw), weighted_mean(x, logw), f, betas
 
 
 # ------------------------------------------------------------------------------ on the body
@@ -250,7 +262,9 @@ class CovarianceScaledTracker:
         self.wf = self.metric[self.free.to(model.device)]
         self.gen = generator
 
-    def step(self, pool: torch.Tensor, features, prev_pool: torch.Tensor | None = None) -> FrameResult:
+    def step(self, pool: torch.Tensor, features, prev_pool: torch.Tensor | None = None,
+             pool_score: torch.Tensor | None = None) -> FrameResult:
+        """One frame, as ``MultipleHypothesisTracker.step`` (``pool_score`` is not used)."""
         cfg, m = self.cfg, self.model
         obj = Objective(m, self.camera, features, self.cost_cfg, x_prev=prev_pool)
         prob = BodyProblem(obj)
@@ -260,8 +274,7 @@ class CovarianceScaledTracker:
         # covariance (H in the metric): eigen-directions and σ_j = 1/√λ_j, inflated and capped
         lam, V = uncertain_directions(res.H * m.n_nodes, self.wf, F)              # (k, F), (k, F, F)
         sig = (cfg.scale * lam.clamp_min(1e-12).rsqrt()).clamp(max=cfg.max_sigma)
-        z = torch.randn((k, cfg.samples, F), generator=self.gen, dtype=x.dtype,
-                        device=x.device if self.gen is None else self.gen.device).to(x.device)
+        z = _randn((k, cfg.samples, F), x, self.gen)
         steps = torch.einsum("ksj,kj,kjf->ksf", z, sig, V)                          # Σ^½ z in parameters
         samples = x.unsqueeze(1).expand(-1, cfg.samples, -1).clone()
         fr = self.free.to(x.device)

@@ -79,7 +79,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     checks = [("--particles", particles is None or particles >= 1, particles), ("--layers", layers >= 1, layers),
               ("--survival", 0 < survival < 1, survival), ("--diffusion", diffusion >= 0, diffusion),
               ("--samples", samples >= 1, samples), ("--css-scale", css_scale > 0, css_scale),
-              ("--dynamics", dynamics >= 0, dynamics), ("--memory", 0 <= memory < 1, memory), ("--iterations", iterations >= 1, iterations),
+              ("--dynamics", dynamics >= 0, dynamics), ("--memory", 0 <= memory < 1, memory),
+              ("--iterations", iterations >= 1, iterations),
               ("--flow-preset", flow_preset in ("ultrafast", "fast", "medium"), flow_preset),
               ("--pf-start", pf_start in ("best", "pool"), pf_start)]
     for opt, ok, v in checks:
@@ -176,10 +177,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                 pool = m.layout.clamp(pool + cfg.velocity * velocity)         # constant-velocity prediction
             if particle:
                 r = tracker.step(feats, None if last is None else last[None])
-            elif method in ("mht", "single"):
-                r = tracker.step(pool, feats, prev_pool, pool_score)
             else:
-                r = tracker.step(pool, feats, prev_pool)
+                r = tracker.step(pool, feats, prev_pool, pool_score)
             pool_score = r.extra.get("next_score")
             out["evaluations_per_frame"].append(int(r.extra.get("evaluations", 0)))
             best = r.x[r.best]
