@@ -148,3 +148,36 @@ def test_dtype_mismatch_is_a_clear_error():
         m.joints(x)
     with pytest.raises(ValueError, match="float64.*float32"):
         m(x)
+
+
+def _inside_reference(m, x, state, node, other):
+    """Naive reference of ``BodyModel.inside_neighbours`` over the (node, part) pairs given: each
+    node moved into the other part's canonical frame on its own, F < 1."""
+    out = torch.zeros(x.shape[0], m.n_nodes, dtype=torch.bool)
+    sp = m._shape_params(x)
+    c = m._canonical_in(x, state, node, other)
+    a1, a2, a3, e1, e2, tx, ty = (sp[:, other, i] for i in range(7))
+    z = c[..., 2]
+    fx = (1 + tx * z / a3).clamp_min(1e-3)
+    fy = (1 + ty * z / a3).clamp_min(1e-3)
+    X, Y, Z = (c[..., 0] / (fx * a1)).abs(), (c[..., 1] / (fy * a2)).abs(), (z / a3).abs()
+    F = (X.pow(2 / e2) + Y.pow(2 / e2)).pow(e2 / e1) + Z.pow(2 / e1)
+    for q in range(node.numel()):
+        out[:, node[q]] |= F[:, q] < 1
+    return out
+
+
+@pytest.mark.parametrize("name", ["human", "arm"])
+def test_inside_neighbours_matches_reference(name, human64, arm64):
+    """The fast test finds every buried node of the near pairs, and nothing that no adjacent
+    part's volume holds."""
+    m = human64 if name == "human" else arm64
+    g = torch.Generator().manual_seed(3)
+    x = random_pose(m, g, batch=24)              # random joint angles, sizes, squareness, tapering
+    st = m(x, cache=False)
+    got = m.inside_neighbours(x, st)
+    near = _inside_reference(m, x, st, m._pair_node, m._pair_other)
+    allp = [(n, o) for p, o in m.part_adjacency.tolist() for n in range(*m.part_slices[p])]
+    full = _inside_reference(m, x, st, torch.tensor([a for a, _ in allp]), torch.tensor([b for _, b in allp]))
+    assert near.sum() > 20
+    assert not (near & ~got).any() and not (got & ~full).any()

@@ -107,3 +107,38 @@ def test_noise_and_background():
 def test_real_background(shared_data):
     bg = load_background(shared_data / "backgrounds" / "skimage_coffee.png", 640, 480)
     assert bg.shape == (480, 640, 3)
+
+
+@pytest.mark.parametrize("scale", [0.25, 1.0])
+def test_pool_zbuffer_matches_rasterising_each_mesh(scale):
+    """The pool z-buffer (tiles for small triangles, box enumeration for large ones) against
+    ``rasterize`` of every mesh on its own: same covered pixels, same nearest depth and part."""
+    from helpers import random_pose
+
+    from torchtrack import BodyModel
+    from torchtrack.raster import DEPTH_QUANTUM, decode_keys, zbuffer_keys
+    m = BodyModel("human")
+    cam = Camera.default(640, 480)
+    g = torch.Generator().manual_seed(5)
+    x = random_pose(m, g, batch=5)
+    x[:, m.layout.index("root_tz")] = torch.tensor([2.5, 3.0, 4.0, 6.0, 9.0])
+    x[:, m.layout.index("root_tx")] = torch.tensor([1.2, -1.3, 0.0, 0.0, 0.0])   # across the image's sides
+    st = m(x)
+    uv, depth = cam.project(st.nodes)
+    low = (uv + 0.5) * scale - 0.5
+    W, H = math.ceil(640 * scale), math.ceil(480 * scale)
+    faces = m.occluder_faces
+    label = m.node_part[faces[:, 0]]
+    front = ((st.nodes - cam.center) * st.normals).sum(-1) < 0
+    fmask = front[:, faces].any(-1)
+    z, lab = decode_keys(zbuffer_keys(low, depth, faces, label, W, H, fmask))
+    bad = total = 0
+    for b in range(x.shape[0]):
+        f = faces[fmask[b]]
+        r = rasterize(low[b], depth[b], f, W, H)
+        ref_lab = torch.where(r.mask, label[fmask[b]][r.face.clamp_min(0)], -1)
+        same = (r.mask == (lab[b] >= 0)) & (~r.mask | ((z[b] - r.depth).abs() <= DEPTH_QUANTUM) & (ref_lab == lab[b]))
+        bad += int((~same).sum())
+        total += int(r.mask.sum())
+    assert total > 1000
+    assert bad <= 0.002 * total          # pixels on a triangle's edge, within float rounding

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import torch
 
+from .fused import fused
+
 
 @dataclass
 class Raster:
@@ -69,17 +71,21 @@ def _chunks(count, max_fragments):
 def _plane_coefficients(tri: torch.Tensor, tz: torch.Tensor) -> torch.Tensor:
     """Screen-space affine coefficients per triangle, (T, 9): λ0, λ1 (barycentrics of
     vertices 0 and 1) and 1/z, each ``a·x + b·y + c`` at pixel (x, y). Degenerate triangles get
-    coefficients that put every pixel outside."""
-    ax, ay, bx, by, cx, cy = (tri[:, i, j] for i in range(3) for j in range(2))
-    area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    coefficients that put every pixel outside.
+
+    λ_i is the edge function of the edge opposite vertex i, from v_{i+1} to v_{i+2}, over the
+    doubled signed area."""
+    v1, v2 = tri[:, [1, 2, 0]], tri[:, [2, 0, 1]]                       # (T, 3, 2)
+    d = v2 - v1
+    c = d[..., 1] * v1[..., 0] - d[..., 0] * v1[..., 1]                   # (T, 3)
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    area = (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]).unsqueeze(1)         # doubled signed area
     ok = area.abs() > 1e-12
     inv = torch.where(ok, 1.0 / torch.where(ok, area, torch.ones_like(area)), torch.zeros_like(area))
-    l0 = torch.stack([-(cy - by), cx - bx, (cy - by) * bx - (cx - bx) * by], -1) * inv.unsqueeze(-1)
-    l1 = torch.stack([-(ay - cy), ax - cx, (ay - cy) * cx - (ax - cx) * cy], -1) * inv.unsqueeze(-1)
-    l2 = torch.stack([-(by - ay), bx - ax, (by - ay) * ax - (bx - ax) * ay], -1) * inv.unsqueeze(-1)
-    iz = l0 / tz[:, :1] + l1 / tz[:, 1:2] + l2 / tz[:, 2:]
-    l0 = torch.where(ok.unsqueeze(-1), l0, torch.tensor([0.0, 0.0, -1.0], dtype=tri.dtype, device=tri.device))
-    return torch.cat([l0, l1, iz], 1)
+    L = torch.stack([-d[..., 1], d[..., 0], c], -1) * inv.unsqueeze(-1)   # (T, 3, 3): λ_i's a, b, c
+    iz = (L / tz.unsqueeze(-1)).sum(1)                                    # (T, 3)
+    l0 = torch.where(ok, L[:, 0], torch.tensor([0.0, 0.0, -1.0], dtype=tri.dtype, device=tri.device))
+    return torch.cat([l0, L[:, 1], iz], 1)
 
 
 def _fragments(ids, coef, x0, y0, w, count):
@@ -143,9 +149,62 @@ def rasterize(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, width:
 
 DEPTH_QUANTUM = 1e-4   # metres: depth resolution of ``zbuffer``'s keys
 _LABELS = 64
+_LABEL_BITS = 6    # _LABELS = 2 ** _LABEL_BITS
 
 
 EMPTY_KEY = torch.iinfo(torch.int32).max
+
+
+_TILE_CACHE: dict = {}
+
+
+def _tile_offsets(s: int, width: int, device, dtype) -> tuple[torch.Tensor, ...]:
+    """dx, dy (s²,) long of an s × s tile, the same as ``dtype``, and their pixel-index offsets
+    dy · width + dx (cached)."""
+    k = (s, width, str(device), dtype)
+    if k not in _TILE_CACHE:
+        d = torch.arange(s, device=device)
+        dy, dx = torch.meshgrid(d, d, indexing="ij")
+        dx, dy = dx.reshape(-1), dy.reshape(-1)
+        _TILE_CACHE[k] = (dx, dy, dx.to(dtype), dy.to(dtype), dy * width + dx)
+    return _TILE_CACHE[k]
+
+
+@fused
+def _triangle_setup(uvz: torch.Tensor, width: int, height: int, near: float):
+    """Pixel boxes and plane coefficients of triangles uvz: (T, 3, 3) (pixel x, y and depth of
+    each vertex): x0, y0, w, h, count (T,) int and coef (T, 9) (see ``_plane_coefficients``)."""
+    tri, tz = uvz[..., :2], uvz[..., 2]
+    x0, y0, w, count = _bboxes(tri, tz, width, height, near)
+    h = torch.div(count, w.clamp_min(1), rounding_mode="floor")
+    return x0, y0, w, h, count, _plane_coefficients(tri, tz)
+
+
+def _depth_key(iz: torch.Tensor, lab: torch.Tensor) -> torch.Tensor:
+    """z-buffer keys from inverse depths iz and int32 labels (same shapes)."""
+    zq = (1.0 / (iz * DEPTH_QUANTUM)).round().clamp(0, EMPTY_KEY // _LABELS - 1).int()
+    return zq * _LABELS + lab
+
+
+@fused
+def _tile_keys(coef, x0, y0, w, h, lab, base, sel, dx, dy, fx, fy, off):
+    """Keys and flat pixel indices (S, s²) of the triangles ``sel`` (S,) over an s × s tile at
+    their boxes' first pixels; pixels outside a triangle get ``EMPTY_KEY`` at pixel 0."""
+    c = coef.index_select(0, sel)
+    qx, qy = x0.index_select(0, sel).to(c.dtype), y0.index_select(0, sel).to(c.dtype)
+    # the three planes at the box's first pixel, then stepped across the tile
+    p0 = c[:, 0::3] * qx.unsqueeze(1) + c[:, 1::3] * qy.unsqueeze(1) + c[:, 2::3]      # (S, 3)
+    l0 = p0[:, :1] + c[:, :1] * fx + c[:, 1:2] * fy
+    l1 = p0[:, 1:2] + c[:, 3:4] * fx + c[:, 4:5] * fy
+    iz = p0[:, 2:] + c[:, 6:7] * fx + c[:, 7:8] * fy                                      # (S, s²)
+    inside = (l0 >= 0) & (l1 >= 0) & (l0 + l1 <= 1)
+    inside = inside & (dx < w.index_select(0, sel).unsqueeze(1)) & (dy < h.index_select(0, sel).unsqueeze(1))
+    k = torch.where(inside, _depth_key(iz, lab.index_select(0, sel).unsqueeze(1)), EMPTY_KEY)
+    pix = torch.where(inside, base.index_select(0, sel).unsqueeze(1) + off, 0)
+    return k, pix
+
+
+TILES = (2, 4, 8)   # triangles whose pixel box fits an s × s tile are drawn by broadcasting over it
 
 
 def zbuffer_keys(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, face_label: torch.Tensor,
@@ -154,6 +213,10 @@ def zbuffer_keys(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, fac
     """Per-pixel key ``round(depth / DEPTH_QUANTUM) · 64 + label`` of the nearest surface, for a
     pool of meshes sharing faces; ``EMPTY_KEY`` where nothing is drawn. (B, H, W) int32 (depths
     up to 3.3 km).
+
+    Small triangles (pixel box within 4 × 4, most of them at the quarter resolution visibility
+    uses) are drawn by testing a fixed tile of pixels per triangle in one broadcast, with no
+    per-fragment bookkeeping; larger ones by enumerating their boxes, as ``rasterize`` does.
 
     Args:
         uv: (B, V, 2) projected vertices (pixels). depth: (B, V).
@@ -165,31 +228,42 @@ def zbuffer_keys(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, fac
     dev = uv.device
     if face_mask is None:
         face_mask = torch.ones(B, F_, dtype=torch.bool, device=dev)
-    tb, tf = torch.nonzero(face_mask, as_tuple=True)                      # only the faces drawn
-    vi = faces.to(dev)[tf]                                                # (T, 3)
-    tri = uv[tb.unsqueeze(1), vi]                                         # (T, 3, 2)
-    tz = depth[tb.unsqueeze(1), vi]
-    lab = face_label.to(dev)[tf]
-    x0, y0, w, count = _bboxes(tri, tz, width, height, near)
-    coef = _plane_coefficients(tri, tz)
+    flat = torch.nonzero(face_mask.view(-1)).squeeze(1)                  # b · F + f, only the faces drawn
+    tb = torch.div(flat, F_, rounding_mode="floor")
+    tf = flat - tb * F_
+    vi = (faces.to(dev)[tf] + (tb * V).unsqueeze(1)).view(-1)              # (3T,) rows of the pool's vertices
+    uvz = torch.cat([uv, depth.unsqueeze(-1)], -1).view(-1, 3).index_select(0, vi).view(-1, 3, 3)
+    x0, y0, w, h, count, coef = _triangle_setup(uvz, width, height, near)
     key = torch.full((B * height * width,), EMPTY_KEY, dtype=torch.int32, device=dev)
-    tb = tb.int()
-    lab = lab.int()
-    zmax = (EMPTY_KEY // _LABELS - 1)
-    ids, chunks = _chunks(count, max_fragments)
-    for s, e in chunks:
-        fid, px, py, _, _, iz = _fragments(ids[s:e], coef, x0, y0, w, count)
-        pix = (tb[fid] * height + py) * width + px
-        zq = (1.0 / (iz * DEPTH_QUANTUM)).round_().clamp_(0, zmax).int()
-        key.scatter_reduce_(0, pix.long(), zq * _LABELS + lab[fid], "amin")
+    # the triangle's key without depth, and its box's first pixel in the flat key buffer
+    lab = face_label.to(dev)[tf].int()
+    base = (tb * height + y0) * width + x0
+    side = torch.maximum(w, h)
+    done = count == 0
+    for s in TILES:
+        sel = torch.nonzero(~done & (side <= s)).squeeze(1)
+        done |= side <= s
+        if sel.numel() == 0:
+            continue
+        dx, dy, fx, fy, off = _tile_offsets(s, width, dev, coef.dtype)
+        k, pix = _tile_keys(coef, x0, y0, w, h, lab, base, sel, dx, dy, fx, fy, off)
+        key.scatter_reduce_(0, pix.view(-1), k.view(-1), "amin")
+    rest = ~done
+    if bool(rest.any()):
+        cnt = torch.where(rest, count, torch.zeros_like(count))
+        ids, chunks = _chunks(cnt, max_fragments)
+        for s0, e0 in chunks:
+            fid, px, py, _, _, iz = _fragments(ids[s0:e0], coef, x0, y0, w, cnt)
+            pix = (tb[fid] * height + py) * width + px
+            key.scatter_reduce_(0, pix.long(), _depth_key(iz, lab[fid]), "amin")
     return key.view(B, height, width)
 
 
 def decode_keys(key: torch.Tensor, dtype=torch.float32) -> tuple[torch.Tensor, torch.Tensor]:
     """Keys of ``zbuffer_keys`` → depth (+inf where empty) and label (−1 where empty)."""
     hit = key != EMPTY_KEY
-    z = torch.div(key, _LABELS, rounding_mode="floor").to(dtype) * DEPTH_QUANTUM
-    return torch.where(hit, z, torch.full_like(z, float("inf"))), torch.where(hit, key % _LABELS, -1).long()
+    z = (key >> _LABEL_BITS).to(dtype) * DEPTH_QUANTUM                 # keys are non-negative
+    return torch.where(hit, z, torch.full_like(z, float("inf"))), torch.where(hit, key & (_LABELS - 1), -1).long()
 
 
 def zbuffer(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, face_label: torch.Tensor,

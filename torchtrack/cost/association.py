@@ -17,7 +17,9 @@ import math
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 
+from ..fused import fused
 from ..image import FrameFeatures
 
 
@@ -76,19 +78,62 @@ def associate_edges(features: FrameFeatures, uv: torch.Tensor, direction: torch.
     """
     t = torch.linspace(-window, window, samples, device=uv.device, dtype=uv.dtype)    # (S,)
     step = float(2 * window / (samples - 1))
-    pts = uv.unsqueeze(1) + t.view(1, -1, 1) * direction.unsqueeze(1)                  # (K, S, 2)
     if maps is None:
         maps = features.stack(["gx", "gy", "motion_boundary"])
-    v = features.sample(maps, pts)                                                     # (K, S, 3)
-    strength = (v[..., 0] * direction[:, None, 0] + v[..., 1] * direction[:, None, 1]).abs_() / features.edge_scale
+    maps = maps.to(uv.dtype)
+    W, H = features.size
+    to_grid = uv.new_tensor([2.0 / (W - 1), 2.0 / (H - 1)])
+    strength, cand = _line_strength(uv, direction, t, maps, to_grid, float(features.edge_scale), float(threshold))
+    flat = torch.nonzero(cand.view(-1)).squeeze(1)                                   # k · (S − 2) + s − 1
+    k, offset, w = _candidates(strength, flat, uv, direction, t, maps, to_grid, step, float(window),
+                               float(mb_floor))
+    return EdgeAssociation(batch, node, uv, direction, k, offset, w, strength)
+
+
+def _line_strength(uv, direction, t, maps, to_grid, edge_scale: float, threshold: float):
+    """Edge strength along the lines uv + t · direction, (K, S), and its interior local maxima
+    above ``threshold`` (K, S − 2). The lines are built directly in grid_sample's normalised
+    coordinates; maps: (1, ≥2, H, W) with gx, gy first. (grid_sample runs eagerly: inductor's
+    decomposition of it is slower than the native kernel.)"""
+    g = _line_grid(uv, direction, t, to_grid)
+    v = F.grid_sample(maps[:, :2], g, mode="bilinear", padding_mode="zeros", align_corners=True)[0]   # (2, K, S)
+    return _line_peaks(v, direction, edge_scale, threshold)
+
+
+@fused
+def _line_grid(uv, direction, t, to_grid):
+    """(1, K, S, 2) the points uv + t · direction in grid_sample's normalised coordinates."""
+    return torch.addcmul((uv * to_grid - 1).unsqueeze(1), t.view(1, -1, 1), (direction * to_grid).unsqueeze(1)).unsqueeze(0)
+
+
+@fused
+def _line_peaks(v, direction, edge_scale: float, threshold: float):
+    """Strength |∇I · d| / edge_scale (K, S) from gradient samples v (2, K, S), and its interior
+    local maxima above ``threshold`` (K, S − 2)."""
+    strength = torch.addcmul(v[0] * direction[:, :1], v[1], direction[:, 1:]).abs() / edge_scale
     mid = strength[:, 1:-1]
-    cand = (mid > strength[:, :-2]) & (mid >= strength[:, 2:]) & (mid > threshold)     # interior local maxima
-    k, s = torch.nonzero(cand, as_tuple=True)
-    s = s + 1
-    m0, m_l, m_r = strength[k, s], strength[k, s - 1], strength[k, s + 1]
+    cand = (mid > strength[:, :-2]) & (mid >= strength[:, 2:]) & (mid > threshold)
+    return strength, cand
+
+
+@fused
+def _candidates(strength, flat, uv, direction, t, maps, to_grid, step: float, window: float, mb_floor: float):
+    """The candidates ``flat`` (C,) (indices k · (S − 2) + s − 1 of the local maxima): owner k,
+    sub-sample offset along the line (a parabola through the peak) and weight
+    w = min(strength, 1) · (β + (1 − β) mb) · taper, with mb the motion-boundary map (maps
+    channel 2) at the peak's sample."""
+    S = strength.shape[1]
+    k = torch.div(flat, S - 2, rounding_mode="floor")
+    s = flat - k * (S - 2) + 1
+    st = strength.reshape(-1)
+    row = k * S + s
+    m0, m_l, m_r = st.index_select(0, row), st.index_select(0, row - 1), st.index_select(0, row + 1)
     den = m_l - 2 * m0 + m_r
     delta = torch.where(den < -1e-9, 0.5 * (m_l - m_r) / den.clamp(max=-1e-9), torch.zeros_like(den)).clamp(-0.5, 0.5)
-    offset = t[s] + delta * step
-    mb = v[k, s, 2]
+    ts = t.index_select(0, s)
+    offset = ts + delta * step
+    peak = uv.index_select(0, k) + ts.unsqueeze(-1) * direction.index_select(0, k)
+    g = (peak * to_grid - 1).view(1, -1, 1, 2)
+    mb = F.grid_sample(maps[:, 2:3], g, mode="bilinear", padding_mode="zeros", align_corners=True)[0, 0, :, 0]
     w = m0.clamp(max=1.0) * (mb_floor + (1 - mb_floor) * mb) * taper(offset, window)
-    return EdgeAssociation(batch, node, uv, direction, k, offset, w, strength)
+    return k, offset, w

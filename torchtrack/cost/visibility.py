@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import torch
 
+from ..fused import fused
 from ..raster import decode_keys, zbuffer_keys
 
 
@@ -35,6 +36,8 @@ class Visibility:
         interior: visible front-facing nodes that are not on the contour.
         occluded: front-facing nodes hidden by another part.
         outside: front-facing nodes that project outside the image (or behind the camera).
+        zkeys: (B, h, w) the pool's z-buffer keys at ``scale`` of the image resolution.
+        facing: (B, N) n · (p − c), negative on front-facing nodes.
     """
 
     buried: torch.Tensor
@@ -45,6 +48,7 @@ class Visibility:
     outside: torch.Tensor
     zkeys: torch.Tensor | None = None
     scale: float = 0.25
+    facing: torch.Tensor | None = None
 
     def depth_label_at(self, uv: torch.Tensor, batch: torch.Tensor):
         """Depth (+inf: no body) and part label (−1: no body) of the pool's z-buffer at pixels
@@ -125,37 +129,74 @@ class RimPoints:
         return RimPoints(*(getattr(self, f)[keep] for f in self.__dataclass_fields__))
 
 
+@fused
+def _rim_crossings(flat, a, bnb, s, uv, depth, buried, zkeys, node_part, scale: float, tol: float,
+                   width: float, height: float):
+    """The rim crossings ``flat`` (indices b · E + e of grid edges e = (a[e], bnb[e]) whose nodes
+    face opposite ways): hypothesis, nodes, flattened node rows, t, image point, depth, part, and
+    whether the point is visible (neither end buried, in the image, in front of the camera, not
+    behind another part in the z-buffer ``zkeys`` (B, h, w) at ``scale``)."""
+    B, N = s.shape
+    E = a.shape[0]
+    bi = torch.div(flat, E, rounding_mode="floor")
+    ei = flat - bi * E
+    ia, ib = a.index_select(0, ei), bnb.index_select(0, ei)
+    fa, fb = bi * N + ia, bi * N + ib                                  # rows of the flattened pool
+    s1 = s.reshape(-1)
+    sa, sb = s1.index_select(0, fa), s1.index_select(0, fb)
+    t = (sa / (sa - sb)).clamp(0, 1)
+    uv2 = uv.reshape(-1, 2)
+    ua = uv2.index_select(0, fa)
+    uvr = torch.addcmul(ua, t.unsqueeze(-1), uv2.index_select(0, fb) - ua)
+    d1 = depth.reshape(-1)
+    da = d1.index_select(0, fa)
+    dep = torch.addcmul(da, t, d1.index_select(0, fb) - da)
+    part = node_part.index_select(0, ia)
+    bur = buried.reshape(-1)
+    hid = bur.index_select(0, fa) | bur.index_select(0, fb)
+    _, h, w = zkeys.shape
+    low = (uvr + 0.5) * scale - 0.5
+    px = low[:, 0].round().clamp(0, w - 1).long()
+    py = low[:, 1].round().clamp(0, h - 1).long()
+    z_at, l_at = decode_keys(zkeys.reshape(-1).index_select(0, (bi * h + py) * w + px), uvr.dtype)
+    hid = hid | ((l_at >= 0) & (l_at != part) & (z_at < dep - tol))
+    inside = (uvr[:, 0] >= -0.5) & (uvr[:, 0] <= width - 0.5) & (uvr[:, 1] >= -0.5) & (uvr[:, 1] <= height - 0.5)
+    return bi, ia, ib, fa, fb, t, uvr, dep, part, ~hid & inside & (dep > 1e-3)
+
+
 def rim_points(nodes: torch.Tensor, normals: torch.Tensor, uv: torch.Tensor, depth: torch.Tensor, camera, model,
                visibility_: "Visibility", tol: float = 0.02) -> RimPoints:
     """Visible rim points of a pool (see ``RimPoints``): not buried, in the image, and not behind
     another part in the pool's z-buffer. nodes, normals: (B, N, 3); uv: (B, N, 2); depth: (B, N).
     The rim point's image position and depth interpolate its nodes' with the same t, so its
     Jacobian is exactly (1 − t) J_a + t J_b."""
-    c = camera.center.to(nodes)
-    s = ((nodes - c) * normals).sum(-1)                                   # (B, N), < 0: front
-    N = nodes.shape[1]
-    a = torch.arange(N, device=nodes.device).repeat(2)
-    bnb = model.node_neighbours[:, [1, 3]].T.reshape(-1)                   # ω + 1 and η + 1 edges
-    ok = a != bnb
-    a, bnb = a[ok], bnb[ok]
+    s = visibility_.facing
+    if s is None:
+        s = ((nodes - camera.center.to(nodes)) * normals).sum(-1)      # (B, N), < 0: front
+    B, N = s.shape
+    a, bnb = model.rim_edges
     front = s < 0
     cross = front[:, a] != front[:, bnb]
-    bi, ei = torch.nonzero(cross, as_tuple=True)
-    ia, ib = a[ei], bnb[ei]
-    sa, sb = s[bi, ia], s[bi, ib]
-    t = (sa / (sa - sb)).clamp(0, 1)
-    p = nodes[bi, ia] + t.unsqueeze(-1) * (nodes[bi, ib] - nodes[bi, ia])
-    n = normals[bi, ia] + t.unsqueeze(-1) * (normals[bi, ib] - normals[bi, ia])
+    flat = torch.nonzero(cross.view(-1)).squeeze(1)                    # b · E + edge
+    bi, ia, ib, fa, fb, t, uvr, dep, part, ok = _rim_crossings(
+        flat, a, bnb, s, uv, depth, visibility_.buried, visibility_.zkeys, model.node_part, float(visibility_.scale),
+        float(tol), float(camera.width), float(camera.height))
+    keep = torch.nonzero(ok).squeeze(1)
+    return RimPoints(*_rim_select(keep, bi, ia, ib, fa, fb, t, uvr, dep, part, nodes, normals))
+
+
+@fused
+def _rim_select(keep, bi, ia, ib, fa, fb, t, uvr, dep, part, nodes, normals):
+    """The fields of ``RimPoints`` for the crossings ``keep``, with the rim's 3D point and unit
+    normal interpolated between the grid edge's nodes."""
+    fa, fb, tk = fa.index_select(0, keep), fb.index_select(0, keep), t.index_select(0, keep).unsqueeze(-1)
+    n3, m3 = nodes.reshape(-1, 3), normals.reshape(-1, 3)
+    pa, na = n3.index_select(0, fa), m3.index_select(0, fa)
+    p = torch.addcmul(pa, tk, n3.index_select(0, fb) - pa)
+    n = torch.addcmul(na, tk, m3.index_select(0, fb) - na)
     n = n / n.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-    tt = t.unsqueeze(-1)
-    uv = uv[bi, ia] + tt * (uv[bi, ib] - uv[bi, ia])
-    depth = depth[bi, ia] + t * (depth[bi, ib] - depth[bi, ia])
-    part = model.node_part[ia]
-    buried = visibility_.buried[bi, ia] | visibility_.buried[bi, ib]
-    lab_z = visibility_.depth_label_at(uv, bi)
-    occ = (lab_z[1] >= 0) & (lab_z[1] != part) & (lab_z[0] < depth - tol)
-    keep = ~buried & ~occ & camera.in_image(uv) & (depth > 1e-3)
-    return RimPoints(bi, ia, ib, t, p, n, uv, depth, part).select(keep)
+    return (bi.index_select(0, keep), ia.index_select(0, keep), ib.index_select(0, keep), tk.squeeze(-1), p, n,
+            uvr.index_select(0, keep), dep.index_select(0, keep), part.index_select(0, keep))
 
 
 def node_visibility(nodes, normals, uv, depth, model, camera, scale: float = 0.25, tol: float = 0.02,
@@ -166,13 +207,48 @@ def node_visibility(nodes, normals, uv, depth, model, camera, scale: float = 0.2
     they are not on the outer surface and join no other mask.
     """
     buried = torch.zeros_like(depth, dtype=torch.bool) if buried is None else buried
-    back = back_facing(nodes, normals, camera.center)
+    faces = model.occluder_faces
+    facing, low, fmask = _facing(nodes, normals, camera.center.to(nodes), uv, faces, float(scale))
+    w, h = max(1, math.ceil(camera.width * scale)), max(1, math.ceil(camera.height * scale))
+    keys = zbuffer_keys(low, depth, faces, model.node_part[faces[:, 0]], w, h, fmask)
+    at = torch.gather(keys.view(keys.shape[0], -1), 1, _pixel_index(low, h, w))   # (B, N) keys at the nodes
+    masks = _node_masks(facing, at, uv, depth, buried, model.node_part, model.node_neighbours, float(tol),
+                        float(camera.width), float(camera.height))
+    return Visibility(*masks, keys, scale, facing)
+
+
+@fused
+def _pixel_index(low, h: int, w: int):
+    """(B, N) long: row-major index of the pixel nearest to each point low (B, N, 2) in an h × w
+    image (clamped to it)."""
+    px = low[..., 0].round().clamp(0, w - 1).long()
+    py = low[..., 1].round().clamp(0, h - 1).long()
+    return py * w + px
+
+
+@fused
+def _facing(nodes, normals, center, uv, faces, scale: float):
+    """n · (p − c) (B, N) (negative: front-facing), the node pixels at the z-buffer's ``scale``
+    (B, N, 2), and the occluder faces touching a front-facing node (B, F)."""
+    facing = ((nodes - center) * normals).sum(-1)
+    front = facing < 0
+    fmask = front[:, faces[:, 0]] | front[:, faces[:, 1]] | front[:, faces[:, 2]]
+    return facing, (uv + 0.5) * scale - 0.5, fmask
+
+
+@fused
+def _node_masks(facing, at, uv, depth, buried, node_part, neighbours, tol: float, width: float, height: float):
+    """The masks of ``Visibility`` (buried, back, contour, interior, occluded, outside) from the
+    facing values, the pool's z-buffer keys at each node's pixel ``at`` (B, N), and the grid
+    neighbours (N, 4)."""
+    back = facing >= 0
     front = ~back
-    inside = camera.in_image(uv) & (depth > 1e-3)
-    occ, keys = occlusion(uv, depth, front, model.node_part, model.occluder_faces, camera.width, camera.height,
-                          scale, tol, return_keys=True)
+    inside = (uv[..., 0] >= -0.5) & (uv[..., 0] <= width - 0.5) & (uv[..., 1] >= -0.5) & \
+             (uv[..., 1] <= height - 0.5) & (depth > 1e-3)
+    z_at, l_at = decode_keys(at, depth.dtype)
+    occ = front & (l_at >= 0) & (l_at != node_part.unsqueeze(0)) & (z_at < depth - tol)
     surf = ~buried
     visible = front & inside & ~occ & surf
-    rim = occluding_contour(front, model.node_neighbours)
-    return Visibility(buried, back & surf, rim & visible, visible & ~rim, occ & inside & surf, front & ~inside & surf,
-                      keys, scale)
+    rim = front & (back[:, neighbours[:, 0]] | back[:, neighbours[:, 1]] | back[:, neighbours[:, 2]]
+                   | back[:, neighbours[:, 3]])
+    return buried, back & surf, rim & visible, visible & ~rim, occ & inside & surf, front & ~inside & surf

@@ -25,6 +25,7 @@ import torch
 
 from .kinematics import ParameterLayout, build_layout, load_shape_file, resolve_model
 from .superquadric import SHAPE_PARAMS, grid_faces, omega_grid, shape_jacobian, surface
+from ..fused import fused
 
 JOINTS15 = ("pelvis", "thorax", "head", "l_shoulder", "l_elbow", "l_wrist", "r_shoulder", "r_elbow",
             "r_wrist", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle")
@@ -55,6 +56,32 @@ class BodyState:
     joints: torch.Tensor
     frames: torch.Tensor
     local: torch.Tensor
+
+
+@fused
+def _in_box(u: torch.Tensor, sp: torch.Tensor) -> torch.Tensor:
+    """(B, Q) bool: scaled canonical points u (B, Q, 3) inside the box |u_x|, |u_y| < 1 + max
+    taper (of sp (B, P, 9)), |u_z| < 1, which holds every point inside a tapered superquadric."""
+    lim = (1 + sp[..., 5:7].abs().amax(dim=(1, 2))).unsqueeze(1)           # (B, 1)
+    ua = u.abs()
+    return (ua[..., 2] < 1) & (ua[..., 0] < lim) & (ua[..., 1] < lim)
+
+
+@fused
+def _inside_test(u, sp, flat, other, Qr: int, P: int, margin: float):
+    """Superquadric inside-outside test F < 1 − margin of the points ``flat`` (C,) (rows b · Qr + q
+    of u: (B, Qr, 3), scaled canonical coordinates) against their parts ``other[q]`` (shape
+    parameters sp: (B, P, 9), tapering undone): b, q, hit (C,)."""
+    b = torch.div(flat, Qr, rounding_mode="floor")
+    q = flat - b * Qr
+    w = u.reshape(-1, 3).index_select(0, flat)                            # (C, 3)
+    c = w.abs()
+    prm = sp.reshape(-1, sp.shape[-1]).index_select(0, b * P + other.index_select(0, q))
+    e1, e2 = prm[:, 3], prm[:, 4]
+    X = c[:, 0] / (1 + prm[:, 5] * w[:, 2]).clamp_min(1e-3)
+    Y = c[:, 1] / (1 + prm[:, 6] * w[:, 2]).clamp_min(1e-3)
+    F = (X.pow(2 / e2) + Y.pow(2 / e2)).pow(e2 / e1) + c[:, 2].pow(2 / e1)
+    return b, q, F < (1 - margin)
 
 
 class BodyModel:
@@ -147,6 +174,10 @@ class BodyModel:
         self.faces = torch.cat(fl).to(self.device)      # (F, 3) into the mesh vertices
         self.node_faces = self.faces[(self.faces < n0).all(1)]  # (F', 3) grid triangles over the nodes only
         self.node_neighbours = torch.cat(nbrs).to(self.device)  # (N, 4): ω−1, ω+1, η−1, η+1 on the part grid
+        # the grid edges a rim can cross (ω + 1 and η + 1 neighbours): two (E,) node index tensors
+        ea = torch.arange(self.node_neighbours.shape[0], device=self.device).repeat(2)
+        eb = self.node_neighbours[:, [1, 3]].T.reshape(-1)
+        self.rim_edges = (ea[ea != eb], eb[ea != eb])
         # a quarter-resolution surface over a subset of the nodes, for occlusion z-buffers
         self.occluder_faces = torch.cat(coarse).to(self.device)
         # kinematic neighbours: each part and its nearest ancestor part (where volumes interpenetrate)
@@ -175,6 +206,21 @@ class BodyModel:
             c = self._canonical_in(x0, self.forward(x0, cache=False), self._pair_node, self._pair_other)[0]
             near = (c / self._shape_params(x0)[0, self._pair_other, :3]).norm(dim=-1) < 2.0
             self._pair_node, self._pair_other = self._pair_node[near], self._pair_other[near]
+        # the pairs as contiguous node ranges, one per (part, adjacent part): (lo, hi, other, start)
+        self._bury_ranges, rn, ro = [], [], []
+        pn, po = self._pair_node.cpu(), self._pair_other.cpu()
+        start = 0
+        for p, o in adj:
+            sel = pn[(self.node_part.cpu()[pn] == p) & (po == o)]
+            if sel.numel() == 0:
+                continue
+            lo, hi = int(sel.min()), int(sel.max()) + 1
+            self._bury_ranges.append((lo, hi, o, start))
+            rn.append(torch.arange(lo, hi))
+            ro.append(torch.full((hi - lo,), o))
+            start += hi - lo
+        self._range_node = (torch.cat(rn) if rn else torch.zeros(0, dtype=torch.long)).to(self.device)
+        self._range_other = (torch.cat(ro) if ro else torch.zeros(0, dtype=torch.long)).to(self.device)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -293,39 +339,51 @@ class BodyModel:
         n = (R * nloc.unsqueeze(-2)).sum(-1)
         return v, n, self.faces, self._vert_part, local
 
-    def _canonical_in(self, x, state, node, other, sl=slice(None)):
-        """Nodes ``node`` (Q,) of hypotheses ``sl`` in the canonical superquadric frames of parts
-        ``other`` (Q,): (B', Q, 3)."""
+    def _canonical_frames(self, x, state, sl=slice(None)):
+        """Every part's canonical superquadric frame for hypotheses ``sl``: a world point p (row
+        vector) has canonical coordinates ``p @ Rc − off``; Rc (B', P, 3, 3), off (B', P, 3)."""
         bone_len = torch.where(self._bone_col >= 0, x[:, self._bone_col.clamp_min(0)], torch.zeros_like(x[:, :1]))
         centre = self._center0 + (self._bone_frac * bone_len).unsqueeze(-1) * self._bone_dir   # (B', P, 3)
         T = state.part_poses[sl]
         Rc = T[..., :3, :3] @ self._align                                  # (B', P, 3, 3) canonical → world
         off = (T[..., None, :3, 3] @ Rc).squeeze(-2) + (centre.unsqueeze(-2) @ self._align).squeeze(-2)
+        return Rc, off
+
+    def _canonical_in(self, x, state, node, other, sl=slice(None)):
+        """Nodes ``node`` (Q,) of hypotheses ``sl`` in the canonical superquadric frames of parts
+        ``other`` (Q,): (B', Q, 3)."""
+        Rc, off = self._canonical_frames(x, state, sl)
         return (state.nodes[sl][:, node].unsqueeze(-2) @ Rc[:, other]).squeeze(-2) - off[:, other]
 
-    def inside_neighbours(self, x: torch.Tensor, state: BodyState, margin: float = 0.0,
-                          chunk: int = 256) -> torch.Tensor:
+    def inside_neighbours(self, x: torch.Tensor, state: BodyState, margin: float = 0.0) -> torch.Tensor:
         """(B, N) bool: nodes lying inside the volume of a kinematically adjacent part (the rims
         of end caps buried in the next limb at a joint), by the superquadric inside-outside
-        function with tapering undone (bending ignored), F < (1 − margin). All (node, adjacent
-        part) pairs at once (those within twice the adjacent part's size in the rest pose),
-        ``chunk`` hypotheses at a time."""
+        function with tapering undone (bending ignored), F < (1 − margin).
+
+        The (node, adjacent part) pairs are those within twice the adjacent part's size in the
+        rest pose, held as one contiguous node range per (part, adjacent part): each range moves
+        into the adjacent part's canonical frame, scaled by its sizes, with one matrix product;
+        the inside-outside function is evaluated only where that point lies in the part's
+        bounding box (widened by the tapering), which holds every point with F < 1."""
+        B, N = x.shape[0], self.n_nodes
+        out = torch.zeros(B * N, dtype=torch.bool, device=x.device)
+        if not self._bury_ranges:
+            return out.view(B, N)
         sp = self._shape_params(x)                                        # (B, P, 9)
-        B = x.shape[0]
-        node, other = self._pair_node, self._pair_other
-        out = torch.zeros(B, self.n_nodes, dtype=torch.bool, device=self.device)
-        for s0 in range(0, B, chunk):
-            sl = slice(s0, min(B, s0 + chunk))
-            c = self._canonical_in(x[sl], state, node, other, sl)
-            a1, a2, a3, e1, e2, tx, ty = (sp[sl][:, other, i] for i in range(7))
-            z = c[..., 2]
-            fx = (1 + tx * z / a3).clamp_min(1e-3)
-            fy = (1 + ty * z / a3).clamp_min(1e-3)
-            X, Y, Z = (c[..., 0] / (fx * a1)).abs(), (c[..., 1] / (fy * a2)).abs(), (z / a3).abs()
-            F = (X.pow(2 / e2) + Y.pow(2 / e2)).pow(e2 / e1) + Z.pow(2 / e1)
-            inside = (F < (1 - margin)).to(torch.uint8)
-            out[sl] = torch.zeros_like(out[sl], dtype=torch.uint8).index_add_(1, node, inside) > 0
-        return out
+        Rc, off = self._canonical_frames(x, state)
+        inv_a = 1.0 / sp[..., :3].clamp_min(1e-9)                          # (B, P, 3)
+        Rs = Rc * inv_a.unsqueeze(-2)                                      # columns scaled by 1 / a
+        offs = -(off * inv_a)
+        u = x.new_empty(B, self._range_node.numel(), 3)                   # (B, Qr, 3) scaled canonical
+        nodes = state.nodes
+        for lo, hi, o, s in self._bury_ranges:
+            u[:, s:s + hi - lo] = torch.baddbmm(offs[:, o, None], nodes[:, lo:hi], Rs[:, o])
+        box = _in_box(u, sp)
+        Qr, P = u.shape[1], sp.shape[1]
+        flat = torch.nonzero(box.view(-1)).squeeze(1)                     # b · Qr + q
+        b, q, hit = _inside_test(u, sp, flat, self._range_other, Qr, P, margin)
+        out[(b * N + self._range_node[q])[hit]] = True
+        return out.view(B, N)
 
     # ------------------------------------------------------------ derivatives
     def part_jacobian(self, x: torch.Tensor, frames: torch.Tensor | None = None,
