@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Benchmarks of the hot operations; prints one JSON object (median milliseconds over repeats).
 
-    python scripts/bench.py [--repeats 15] [--only model,render] [--threads 2] [--device cpu]
+    python scripts/bench.py [--repeats 15] [--only model,render] [--threads 2] [--device cpu] [--compile]
 
 Sections:
   model   forward pass (nodes, normals, joints) and forward + image Jacobian of x_a, human model,
@@ -141,6 +141,8 @@ def bench_track(args, sync):
     with tempfile.TemporaryDirectory() as d:
         for which, model in (("arm", "arm"), ("body", "human")):
             seq = make_sequence(which, f"{d}/{which}", frames=args.track_frames)
+            if args.compile:                   # compile (or load) the kernels before timing
+                track_sequence(seq, model=model, progress=False, frames="0:4")
             res = track_sequence(seq, model=model, progress=False)
             t = res["time_per_frame"][1:]
             out[f"{which}_frames_per_second"] = round(len(t) / max(sum(t), 1e-9), 3)
@@ -159,12 +161,17 @@ def main():
     ap.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's own)")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--track-frames", type=int, default=16, help="frames per experiment in the track section")
+    ap.add_argument("--compile", action="store_true",
+                    help="torch.compile the cost's elementwise kernels (torchtrack.fused); compile time not counted")
     args = ap.parse_args()
+    if args.compile:
+        from torchtrack import fused
+        fused.enable(True)
     if args.threads:
         torch.set_num_threads(args.threads)
     sync = (lambda: torch.cuda.synchronize()) if args.device.startswith("cuda") else (lambda: None)
     res = {"torch": torch.__version__, "device": args.device, "threads": torch.get_num_threads(),
-           "machine": platform.machine(), "repeats": args.repeats}
+           "machine": platform.machine(), "repeats": args.repeats, "compiled": args.compile}
     for name in args.only.split(","):
         res[name] = SECTIONS[name](args, sync)
     print(json.dumps(res))

@@ -110,12 +110,15 @@ def test_real_background(shared_data):
 
 
 @pytest.mark.parametrize("scale", [0.25, 1.0])
-def test_pool_zbuffer_matches_rasterising_each_mesh(scale):
+@pytest.mark.parametrize("tiles", [True, False])
+def test_pool_zbuffer_matches_rasterising_each_mesh(scale, tiles, monkeypatch):
     """The pool z-buffer (tiles for small triangles, box enumeration for large ones) against
     ``rasterize`` of every mesh on its own: same covered pixels, same nearest depth and part."""
     from helpers import random_pose
 
+    import torchtrack.raster
     from torchtrack import BodyModel
+    monkeypatch.setattr(torchtrack.raster, "TILE_MIN_TRIANGLES", 0 if tiles else 10**9)
     from torchtrack.raster import DEPTH_QUANTUM, decode_keys, zbuffer_keys
     m = BodyModel("human")
     cam = Camera.default(640, 480)

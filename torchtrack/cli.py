@@ -369,6 +369,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--overlay", help="write the best hypothesis over each frame to this video (.mp4 or .avi)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--compile", action="store_true", help="torch.compile the cost's elementwise kernels (a warm compile costs seconds, a cold one a minute; then the cost runs 1.5-2x faster on large pools); same as TORCHTRACK_COMPILE=1")
     p.set_defaults(func=cmd_track)
 
     p = sub.add_parser("evaluate", help="errors of a result.json against SEQ/gt.json")
@@ -411,6 +412,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=int, default=6, help="optimiser iterations per frame (mht, single, css)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--compile", action="store_true", help="torch.compile the cost's elementwise kernels (a warm compile costs seconds, a cold one a minute; then the cost runs 1.5-2x faster on large pools); same as TORCHTRACK_COMPILE=1")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("experiment", help="the paper's §6 experiments: render, track, evaluate")
@@ -427,6 +429,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if getattr(args, "compile", False):
+        from . import fused
+        fused.enable(True)
     try:
         return args.func(args)
     except InputError as e:

@@ -138,12 +138,32 @@ class FrameFeatures:
         return out[0, :, :, 0].transpose(0, 1).reshape(*shape, maps.shape[1])
 
 
-def _flow_gradient_magnitude(flow: torch.Tensor) -> torch.Tensor:
-    """sqrt(|∇u|² + |∇v|²) of a flow field (H, W, 2) by central differences (borders replicated)."""
-    f = torch.nn.functional.pad(flow.permute(2, 0, 1).unsqueeze(0), (1, 1, 1, 1), mode="replicate")[0]
-    dx = 0.5 * (f[:, 1:-1, 2:] - f[:, 1:-1, :-2])
-    dy = 0.5 * (f[:, 2:, 1:-1] - f[:, :-2, 1:-1])
-    return (dx * dx + dy * dy).sum(0).sqrt()
+_CENTRAL = np.array([[-0.5, 0.0, 0.5]], dtype=np.float32)
+
+
+def _flow_gradient_magnitude(flow: np.ndarray) -> np.ndarray:
+    """sqrt(|∇u|² + |∇v|²) of a flow field (H, W, 2) float32 by central differences (borders
+    replicated), (H, W)."""
+    dx = cv2.filter2D(flow, -1, _CENTRAL, borderType=cv2.BORDER_REPLICATE)
+    dy = cv2.filter2D(flow, -1, _CENTRAL.T, borderType=cv2.BORDER_REPLICATE)
+    (dxu, dxv), (dyu, dyv) = cv2.split(dx), cv2.split(dy)
+    return cv2.magnitude(cv2.magnitude(dxu, dyu), cv2.magnitude(dxv, dyv))
+
+
+def _motion_boundary(flow: np.ndarray, outlier: np.ndarray, flow_scale: float, sigma: float) -> np.ndarray:
+    """The motion-boundary map (H, W) in [0, 1] (§3.2): flow discontinuities
+    1 − exp(−(|∇flow| / flow_scale)²) and flow outliers, the larger of the two, smoothed by a
+    Gaussian of ``sigma`` at half resolution (the map is smooth by construction) and doubled
+    (a boundary band a few pixels wide reaches 1 after smoothing)."""
+    H, W = outlier.shape
+    gm = _flow_gradient_magnitude(flow) * np.float32(1.0 / flow_scale)
+    raw = np.maximum(1.0 - cv2.exp(-gm * gm), outlier)
+    half = cv2.resize(raw, ((W + 1) // 2, (H + 1) // 2), interpolation=cv2.INTER_AREA)
+    hs = sigma / 2
+    km = _kernel(hs)
+    half = cv2.GaussianBlur(half, (km, km), hs, borderType=cv2.BORDER_REFLECT_101)
+    up = cv2.resize(half, (2 * half.shape[1], 2 * half.shape[0]), interpolation=cv2.INTER_LINEAR)[:H, :W]
+    return np.clip(2.0 * up, 0.0, 1.0)
 
 
 @lru_cache(maxsize=8)
@@ -192,17 +212,9 @@ def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
         fw = dis.calc(pg, grey, None)                                             # at prev pixels
         bw = dis.calc(grey, pg, None)                                             # at this frame's pixels
         out_cur = _inconsistency(bw, fw, cfg.fb_threshold)
+        # (Computing the outlier and discontinuity maps themselves at half resolution is 4 ms
+        # faster but doubles the drift of tracking from the true pose: scripts/track_from_truth.py.)
+        mb_np = _motion_boundary(bw, out_cur, cfg.mb_flow_scale, cfg.mb_sigma)
         to_t = lambda a: torch.from_numpy(a).to(**kw)  # noqa: E731
-        ffw, fbw, outlier = to_t(fw), to_t(bw), to_t(out_cur)
-        gm = _flow_gradient_magnitude(fbw) / cfg.mb_flow_scale
-        raw = torch.maximum(1.0 - torch.exp(-gm * gm), outlier)[None, None]
-        # smooth at half resolution (the map is smooth by construction), then upsample. (Computing
-        # the outlier and discontinuity maps themselves at half resolution is 4 ms faster but
-        # doubles the drift of tracking from the true pose: scripts/track_from_truth.py.)
-        half = F.avg_pool2d(raw, 2, ceil_mode=True)
-        hs = cfg.mb_sigma / 2
-        km = _kernel(hs)
-        mbs = F.interpolate(kornia.filters.gaussian_blur2d(half, (km, km), (hs, hs)), scale_factor=2.0,
-                            mode="bilinear", align_corners=False)[0, 0, :H, :W]
-        mb = (2.0 * mbs).clamp(0, 1)   # a boundary band a few pixels wide reaches 1 after smoothing
+        ffw, fbw, outlier, mb = to_t(fw), to_t(bw), to_t(out_cur), to_t(mb_np)
     return FrameFeatures(smooth[0, 0], gx, gy, mag, edge_scale, outlier, mb, ffw, fbw, cfg)

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import torch
 
+from .fused import enabled as fused_enabled
 from .fused import fused
 
 
@@ -205,6 +206,7 @@ def _tile_keys(coef, x0, y0, w, h, lab, base, sel, dx, dy, fx, fy, off):
 
 
 TILES = (2, 4, 8)   # triangles whose pixel box fits an s × s tile are drawn by broadcasting over it
+TILE_MIN_TRIANGLES = 40_000
 
 
 def zbuffer_keys(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, face_label: torch.Tensor,
@@ -214,9 +216,10 @@ def zbuffer_keys(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, fac
     pool of meshes sharing faces; ``EMPTY_KEY`` where nothing is drawn. (B, H, W) int32 (depths
     up to 3.3 km).
 
-    Small triangles (pixel box within 4 × 4, most of them at the quarter resolution visibility
-    uses) are drawn by testing a fixed tile of pixels per triangle in one broadcast, with no
-    per-fragment bookkeeping; larger ones by enumerating their boxes, as ``rasterize`` does.
+    In a large pool, triangles whose pixel box fits a 2 × 2, 4 × 4 or 8 × 8 tile (nearly all at
+    the quarter resolution visibility uses) are drawn by testing the tile's pixels in one
+    broadcast, with no per-fragment bookkeeping; the others, and all of a small pool's, by
+    enumerating their boxes, as ``rasterize`` does.
 
     Args:
         uv: (B, V, 2) projected vertices (pixels). depth: (B, V).
@@ -240,7 +243,10 @@ def zbuffer_keys(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, fac
     base = (tb * height + y0) * width + x0
     side = torch.maximum(w, h)
     done = count == 0
-    for s in TILES:
+    # tiles pay off on many triangles (eagerly, from about 40 000: their fixed cost is a few
+    # operations per tile size; compiled, always)
+    tiles = TILES if (fused_enabled() or flat.numel() > TILE_MIN_TRIANGLES) else ()
+    for s in tiles:
         sel = torch.nonzero(~done & (side <= s)).squeeze(1)
         done |= side <= s
         if sel.numel() == 0:
