@@ -184,11 +184,41 @@ def _inconsistency(a: np.ndarray, b: np.ndarray, threshold: float) -> np.ndarray
     return 1.0 - cv2.exp(-e * e)
 
 
-def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
-                     config: FeatureConfig | None = None) -> FrameFeatures:
-    """Descriptors of ``image`` (BGR or grey uint8 (H, W[, 3])), with flow from ``prev`` if given."""
+def flow_maps(image: np.ndarray, prev: np.ndarray | None = None, config: FeatureConfig | None = None) -> dict:
+    """The OpenCV half of ``compute_features`` (no torch): the grey image and, with ``prev``, the
+    forward and backward DIS flow (H, W, 2), the outlier map and the motion-boundary map (H, W),
+    as numpy arrays. It holds no torch thread, so a worker thread can run it for the next frame
+    while the tracker works on this one."""
     cfg = config or FeatureConfig()
     grey = to_grey(image)
+    H, W = grey.shape
+    out = {"grey": grey}
+    if prev is not None:
+        pg = to_grey(prev)
+        if pg.shape != grey.shape:
+            raise ValueError(f"previous frame is {pg.shape[1]}x{pg.shape[0]}, this one {W}x{H}")
+        if cfg.flow_preset not in DIS_PRESETS:
+            raise ValueError(f"unknown DIS preset '{cfg.flow_preset}' (known: {', '.join(DIS_PRESETS)})")
+        dis = _dis(cfg.flow_preset)
+        fw = dis.calc(pg, grey, None)                                             # at prev pixels
+        bw = dis.calc(grey, pg, None)                                             # at this frame's pixels
+        out_cur = _inconsistency(bw, fw, cfg.fb_threshold)
+        # (Computing the outlier and discontinuity maps themselves at half resolution is 4 ms
+        # faster but doubles the drift of tracking from the true pose: scripts/track_from_truth.py.)
+        out.update(flow_fw=fw, flow_bw=bw, outlier=out_cur,
+                   motion_boundary=_motion_boundary(bw, out_cur, cfg.mb_flow_scale, cfg.mb_sigma))
+    return out
+
+
+def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
+                     config: FeatureConfig | None = None, maps: dict | None = None) -> FrameFeatures:
+    """Descriptors of ``image`` (BGR or grey uint8 (H, W[, 3])), with flow from ``prev`` if given.
+    ``maps``: ``flow_maps(image, prev, config)`` if already computed (then image and prev are not
+    read)."""
+    cfg = config or FeatureConfig()
+    if maps is None:
+        maps = flow_maps(image, prev, cfg)
+    grey = maps["grey"]
     H, W = grey.shape
     kw = dict(device=cfg.device, dtype=cfg.dtype)
     g = torch.from_numpy(grey.astype(np.float32) * np.float32(1 / 255)).to(**kw)[None, None]
@@ -202,19 +232,7 @@ def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
     outlier = torch.zeros(H, W, **kw)
     mb = torch.ones(H, W, **kw)
     ffw = fbw = None
-    if prev is not None:
-        pg = to_grey(prev)
-        if pg.shape != grey.shape:
-            raise ValueError(f"previous frame is {pg.shape[1]}x{pg.shape[0]}, this one {W}x{H}")
-        if cfg.flow_preset not in DIS_PRESETS:
-            raise ValueError(f"unknown DIS preset '{cfg.flow_preset}' (known: {', '.join(DIS_PRESETS)})")
-        dis = _dis(cfg.flow_preset)
-        fw = dis.calc(pg, grey, None)                                             # at prev pixels
-        bw = dis.calc(grey, pg, None)                                             # at this frame's pixels
-        out_cur = _inconsistency(bw, fw, cfg.fb_threshold)
-        # (Computing the outlier and discontinuity maps themselves at half resolution is 4 ms
-        # faster but doubles the drift of tracking from the true pose: scripts/track_from_truth.py.)
-        mb_np = _motion_boundary(bw, out_cur, cfg.mb_flow_scale, cfg.mb_sigma)
+    if "flow_fw" in maps:
         to_t = lambda a: torch.from_numpy(a).to(**kw)  # noqa: E731
-        ffw, fbw, outlier, mb = to_t(fw), to_t(bw), to_t(out_cur), to_t(mb_np)
+        ffw, fbw, outlier, mb = (to_t(maps[n]) for n in ("flow_fw", "flow_bw", "outlier", "motion_boundary"))
     return FrameFeatures(smooth[0, 0], gx, gy, mag, edge_scale, outlier, mb, ffw, fbw, cfg)
