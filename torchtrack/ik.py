@@ -139,8 +139,9 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
     directions, and keeps the best (``all_starts``: returns all of them, heading-major,
     (headings·B, D)). ``pose_prior`` σ (radians): a weak pull of the joint angles towards the
     rest pose, which picks the natural one among poses the clicks cannot tell apart.
-    ``restarts``: fits from scratch whose worst joint is off by more than 0.5 px are retried from
-    that many random perturbations of their joint angles (basin hopping, ``_hop``); 0 turns it off.
+    ``restarts``: fits from scratch whose worst joint is off by more than 0.05 px are retried from
+    random perturbations of their joint angles, root rotation and root position (basin hopping,
+    ``_hop``), ``HOP_ROUNDS`` rounds with ``restarts``, 2 ×, 3 ×, ... that many; 0 turns it off.
     """
     idx = _joint_index(model, joint_names)
     cam = camera.to(dtype=model.dtype, device=model.device)
@@ -168,18 +169,23 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
     best = res.cost.view(yaw_starts, B).argmin(0) * B + torch.arange(B, device=res.cost.device)
     res = OptimResult(res.x[best], res.cost[best], res.g[best], res.H[best], res.iterations[best], res.status[best],
                       res.lam[best], res.free)
-    for rnd in range(2):                                                   # two rounds of basin hopping
+    for rnd in range(HOP_ROUNDS):                                          # rounds of basin hopping
         res = _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prior_weight, options,
-                   pose_prior, restarts, seed=rnd)
+                   pose_prior, restarts * (rnd + 1), seed=rnd)    # more restarts each round
     return res
 
 
+TRANSLATION_HOP = 0.3      # root translation perturbation of a hop, metres per radian of spread
+HOP_ROUNDS = 4
+
+
 def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prior_weight, options, pose_prior,
-         restarts: int, tol: float = 0.5, spread: float = 0.35, seed: int = 0) -> OptimResult:
+         restarts: int, tol: float = 0.05, spread: float = 0.35, seed: int = 0) -> OptimResult:
     """Basin hopping for the 2D fits that stop in a local minimum (a joint off by more than
     ``tol`` px): ``restarts`` random perturbations of their joint angles and the root's rotation
-    (σ = ``spread`` rad for half of them, 2.5 × that for the others), all refitted in one batch; a
-    restart replaces a fit whose worst joint it improves."""
+    (σ = ``spread`` rad for half of them, 2.5 × that for the others) and of the root's position
+    (σ = ``TRANSLATION_HOP`` m per radian of that), all refitted in one batch; a restart replaces a
+    fit whose worst joint it improves."""
     def worst(x, t, v):
         return ((cam.project(_joint_jacobian(model, x, idx)[0])[0] - t).norm(dim=-1) * v).amax(1)
 
@@ -197,7 +203,9 @@ def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prio
     w = wv[bad].repeat(restarts, 1, 1)
     x0 = res.x[bad].repeat(restarts, 1)                                    # restart-major
     rot = torch.tensor([p in ("root_yaw", "root_pitch", "root_roll") for p in L.names])
-    jm = ((L.mask("joint") | rot) & free_mask(model, free)).to(x0)
+    tr = torch.tensor([p in ("root_tx", "root_ty", "root_tz") for p in L.names])
+    fm = free_mask(model, free)
+    jm = ((L.mask("joint") | rot) & fm).to(x0) + TRANSLATION_HOP * (tr & fm).to(x0)
     # half the restarts near the fit, half further away
     sp = torch.where(torch.arange(restarts * n, device=x0.device) < (restarts // 2) * n, spread, 2.5 * spread)
     x0 = L.clamp(x0 + sp.to(x0)[:, None] * torch.randn(x0.shape, generator=g, dtype=x0.dtype).to(x0.device) * jm)
