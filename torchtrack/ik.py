@@ -141,7 +141,8 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
     rest pose, which picks the natural one among poses the clicks cannot tell apart.
     ``restarts``: fits from scratch whose worst joint is off by more than 0.05 px are retried from
     random perturbations of their joint angles, root rotation and root position (basin hopping,
-    ``_hop``), ``HOP_ROUNDS`` rounds with ``restarts``, 2 ×, 3 ×, ... that many; 0 turns it off.
+    ``_hop``), up to ``HOP_ROUNDS`` rounds with ``restarts``, 2 ×, 3 ×, ... that many, until a
+    round helps no fit by 0.01 px (with noisy clicks, after the first); 0 turns it off.
     """
     idx = _joint_index(model, joint_names)
     cam = camera.to(dtype=model.dtype, device=model.device)
@@ -169,9 +170,11 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
     best = res.cost.view(yaw_starts, B).argmin(0) * B + torch.arange(B, device=res.cost.device)
     res = OptimResult(res.x[best], res.cost[best], res.g[best], res.H[best], res.iterations[best], res.status[best],
                       res.lam[best], res.free)
-    for rnd in range(HOP_ROUNDS):                                          # rounds of basin hopping
-        res = _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prior_weight, options,
-                   pose_prior, restarts * (rnd + 1), seed=rnd)    # more restarts each round
+    for rnd in range(HOP_ROUNDS):                    # rounds of basin hopping, more restarts each round,
+        res, gained = _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prior_weight,
+                           options, pose_prior, restarts * (rnd + 1), seed=rnd)
+        if not gained:                               # until a round helps no fit (noisy clicks: at once)
+            break
     return res
 
 
@@ -185,16 +188,16 @@ def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prio
     ``tol`` px): ``restarts`` random perturbations of their joint angles and the root's rotation
     (σ = ``spread`` rad for half of them, 2.5 × that for the others) and of the root's position
     (σ = ``TRANSLATION_HOP`` m per radian of that), all refitted in one batch; a restart replaces a
-    fit whose worst joint it improves."""
+    fit whose worst joint it improves. Returns the result and whether some fit gained 0.01 px."""
     def worst(x, t, v):
         return ((cam.project(_joint_jacobian(model, x, idx)[0])[0] - t).norm(dim=-1) * v).amax(1)
 
     if not restarts:
-        return res
+        return res, False
     e = worst(res.x, tgt, valid)
     bad = torch.nonzero(e > tol).flatten()
     if not len(bad):
-        return res
+        return res, False
     L = model.layout
     n = len(bad)
     g = torch.Generator().manual_seed(seed)
@@ -218,7 +221,7 @@ def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prio
     rows = bad[better]
     res.x[rows] = r2.x[pick]
     res.cost[rows] = r2.cost[pick]
-    return res
+    return res, bool((e2[k, torch.arange(n)] < e[bad] - 0.01).any())
 
 TRUNK = ("pelvis", "thorax", "head", "l_shoulder", "r_shoulder", "l_hip", "r_hip")
 
