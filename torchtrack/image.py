@@ -177,11 +177,16 @@ def _pixel_grid(H: int, W: int) -> np.ndarray:
     return np.stack([gx, gy], -1)
 
 
+_SUM2 = np.ones((1, 2), np.float32)
+
+
 def _inconsistency(a: np.ndarray, b: np.ndarray, threshold: float) -> np.ndarray:
-    """Soft outlier map 1 − exp(−(|a(p) + b(p + a(p))| / threshold)²) of flow a against flow b."""
-    d = a + cv2.remap(b, _pixel_grid(*a.shape[:2]) + a, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    e = cv2.magnitude(*cv2.split(d)) * (1.0 / threshold)
-    return 1.0 - cv2.exp(-e * e)
+    """Soft outlier map 1 − exp(−(|a(p) + b(p + a(p))| / threshold)²) of flow a against flow b
+    (OpenCV operations throughout: each numpy temporary costs more than the arithmetic here)."""
+    m = cv2.add(_pixel_grid(*a.shape[:2]), a)
+    d = cv2.add(a, cv2.remap(b, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
+    e2 = cv2.transform(cv2.multiply(d, d, scale=-1.0 / (threshold * threshold)), _SUM2)   # −(|d| / thr)²
+    return cv2.subtract(1.0, cv2.exp(e2))
 
 
 def flow_maps(image: np.ndarray, prev: np.ndarray | None = None, config: FeatureConfig | None = None) -> dict:
