@@ -36,7 +36,7 @@ def test_compiled_cost_matches_eager(monkeypatch):
     """Cold compile takes about a minute: slow set (``pytest -m slow``)."""
     from helpers import random_pose
 
-    from torchtrack import BodyModel, Camera
+    from torchtrack import Camera
     from torchtrack.cost import Objective
     from torchtrack.data.synth import Renderer
     from torchtrack.image import compute_features
