@@ -59,6 +59,52 @@ def test_depth_flips_keep_the_image():
         assert len(parent_kept) >= 12                                  # one bone's child and what hangs on it
 
 
+def test_kinematic_jumps_flip_a_limb_in_depth_within_the_bounds():
+    """Each jump of a hypothesis keeps its joints' image (the flipped bone's child lies on the
+    same viewing ray) but moves the child in depth, stays within the joint limits, and names its
+    parent hypothesis."""
+    from torchtrack.track.jumps import kinematic_jumps
+    m = BodyModel("human", dtype=torch.float64)
+    cam = Camera.default(640, 480, dtype=torch.float64)
+    L = m.layout
+    x = torch.cat([L.vector({"r_shoulder_flex": 40 * D, "r_shoulder_abd": 30 * D, "r_elbow_flex": 50 * D,
+                             "l_hip_flex": 30 * D, "l_knee_flex": 60 * D, "root_tz": 4.0}, batch=1, dtype=torch.float64),
+                   L.vector({"l_shoulder_flex": 60 * D, "l_elbow_flex": 40 * D, "root_tz": 4.0, "root_yaw": 30 * D},
+                            batch=1, dtype=torch.float64)])
+    jx, parent = kinematic_jumps(m, cam, x, L.mask("x_a"))
+    assert len(jx) >= 6 and set(parent.tolist()) == {0, 1}
+    assert bool(((jx >= L.lower) & (jx <= L.upper)).all())
+    uv0, _ = cam.project(m.joints(x))
+    uv, _ = cam.project(m.joints(jx))
+    j0, j = m.joints(x)[parent], m.joints(jx)
+    d2 = (uv - uv0[parent]).norm(dim=-1).amax(1)                     # worst joint's image shift (px)
+    dz = (j - j0).norm(dim=-1).amax(1)                               # worst joint's 3D move (m)
+    good = (d2 < 3.0) & (dz > 0.05)
+    assert int(good.sum()) >= 4                                      # most flips reachable within the limits
+    assert bool((jx[:, ~L.mask("x_a")] == x[parent][:, ~L.mask("x_a")]).all())   # only x_a moves
+
+
+def test_tracker_with_jumps_runs_within_bounds(body_seq):
+    from torchtrack.data.sequence import Sequence
+    from torchtrack.image import compute_features
+    from torchtrack.track import MHTConfig, MultipleHypothesisTracker
+    seq = Sequence(body_seq)
+    m = BodyModel("human")
+    poses = json.loads((body_seq / "poses.json").read_text())
+    L = m.layout
+    x0 = L.vector(batch=1, dtype=m.dtype)
+    xa = L.mask("x_a")
+    x0[:, xa] = torch.tensor(poses["poses"][1], dtype=m.dtype)[xa]      # the rendered pose, our shape
+    feats = compute_features(seq.frame(1), seq.frame(0))
+    plain = MultipleHypothesisTracker(m, seq.camera, MHTConfig(hypotheses=3, directions=1, iterations=2))
+    jumpy = MultipleHypothesisTracker(m, seq.camera, MHTConfig(hypotheses=3, directions=1, iterations=2, jumps=1))
+    a = plain.step(x0.expand(3, -1).clone(), feats)
+    b = jumpy.step(x0.expand(3, -1).clone(), feats)
+    assert b.extra["samples"] > a.extra["samples"]                  # the flips joined the samples
+    assert bool(((b.next_pool >= L.lower) & (b.next_pool <= L.upper)).all())
+    assert torch.isfinite(b.next_cost).all() and len(b.next_pool) == 3
+
+
 @pytest.fixture(scope="module")
 def body_seq(tmp_path_factory):
     from torchtrack.data.experiments import make_sequence

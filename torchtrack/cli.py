@@ -211,7 +211,7 @@ def cmd_track(args) -> int:
                          iterations=args.iterations, progress=not args.quiet, velocity=args.velocity,
                          particles=args.particles, layers=args.layers, survival=args.survival,
                          diffusion=args.diffusion, samples=args.samples, css_scale=args.css_scale,
-                         flow_preset=args.flow_preset, dynamics=args.dynamics, memory=args.memory,
+                         flow_preset=args.flow_preset, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps,
                          pf_start=args.pf_start)
     write_result(res, args.out)
     t = res["time_per_frame"]
@@ -357,6 +357,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="OpenCV DIS optical-flow preset")
     p.add_argument("--dynamics", type=float, default=0.0,
                    help="sigma (metric units) of a prior around each predicted pose (0: none, the paper)")
+    p.add_argument("--jumps", type=int, default=0,
+                   help="mht: the best this many hypotheses also get their limbs' depth flips as samples each frame "
+                        "(kinematic jumps; 0: none, the paper)")
     p.add_argument("--memory", type=float, default=0.0,
                    help="lambda: estimate = least discounted cost along a hypothesis' lineage (0: the paper)")
     p.add_argument("--hypotheses", type=int, help="k (paper: 7 body, 3 arm)")

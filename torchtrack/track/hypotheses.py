@@ -27,6 +27,7 @@ import torch
 
 from ..cost import CostConfig, Objective
 from ..optim import BodyProblem, OptimOptions, minimize
+from .jumps import kinematic_jumps
 
 
 @dataclass
@@ -45,6 +46,8 @@ class MHTConfig:
                                  # pose while it is optimised (0: none, as the paper)
     memory: float = 0.0          # λ: the estimate is the hypothesis of least λ-discounted cost along
                                  # its lineage (0: of least cost on this frame, as the paper)
+    jumps: int = 0               # the best this many optimised hypotheses also get their limbs'
+                                 # depth flips as samples (``torchtrack.track.jumps``; 0: none, as the paper)
 
 
 @dataclass
@@ -161,11 +164,15 @@ class MultipleHypothesisTracker:
         fr = self.free.to(x.device)
         samples[..., fr] = samples[..., fr] + steps
         samples = torch.cat([x, samples.reshape(-1, x.shape[1])])          # the optima first
+        own = torch.arange(x.shape[0], device=x.device)
+        parent = torch.cat([own, own.repeat_interleave(steps.shape[1] * steps.shape[2])])    # of each sample row
+        if cfg.jumps:                                                    # kinematic jumps (beyond the paper)
+            top = torch.argsort(acc)[:cfg.jumps]
+            jx, jp = kinematic_jumps(m, self.camera, x[top], self.free)
+            samples, parent = torch.cat([samples, jx]), torch.cat([parent, top[jp]])
         samples = torch.maximum(torch.minimum(samples, self.upper), self.lower)
         scores = obj.edge_cost(samples)
         keep = prune(samples, scores, cfg.hypotheses, self.metric, cfg.min_separation)
-        own = torch.arange(x.shape[0], device=x.device)
-        parent = torch.cat([own, own.repeat_interleave(steps.shape[1] * steps.shape[2])])    # of each sample row
         return FrameResult(x, cost, sig, best, samples[keep], scores[keep],
                            {"samples": samples.shape[0], "evaluations": obj.evaluations,
                             "next_score": acc[parent[keep]]})

@@ -26,9 +26,7 @@ from ..errors import InputError
 from ..ik import _joint_index, fit_joints_2d, fit_joints_3d
 from ..optim import BodyProblem, LeastSquares, OptimOptions, minimize
 from .hypotheses import prune, uncertain_directions
-
-LIMBS = [("shoulder", "elbow", "wrist"), ("hip", "knee", "ankle")]
-
+from .jumps import depth_flips
 
 @dataclass
 class InitConfig:
@@ -78,47 +76,6 @@ def _click_problem(model, camera, names, target, sigma):
         return r, ((A @ J) / sigma).reshape(x.shape[0], -1, model.dim)
 
     return LeastSquares(lambda x: jac(x)[0], jac)
-
-
-def depth_flips(model, camera, x: torch.Tensor, names) -> torch.Tensor:
-    """3D joint sets of x (1, D) with one clicked bone's child reflected in depth: for a bone P→C
-    of length l, the other point on C's viewing ray at distance l from P. Returns (F, J, 3)."""
-    j = model.joints(x)[0]                                          # (J_all, 3) world
-    cam = camera.to(dtype=model.dtype, device=model.device)
-    c = cam.center.to(j)
-    out = []
-    for side in "lr":
-        for chain in LIMBS:
-            for a, b in zip(chain[:-1], chain[1:]):
-                pa, pb = f"{side}_{a}", f"{side}_{b}"
-                if pa not in names or pb not in names or pa not in model.joint_names or pb not in model.joint_names:
-                    continue
-                ia, ib = model.joint_names.index(pa), model.joint_names.index(pb)
-                P, C = j[ia], j[ib]
-                d = (C - c) / (C - c).norm()
-                # |c + s d − P| = l: s² − 2 s d·(P − c) + |P − c|² − l² = 0; C is one root
-                l2 = ((C - P) ** 2).sum()
-                bq = d @ (P - c)
-                disc = bq * bq - ((P - c) ** 2).sum() + l2
-                if disc <= 0:
-                    continue
-                s_c = (C - c).norm()
-                roots = torch.stack([bq - disc.sqrt(), bq + disc.sqrt()])
-                s_other = roots[torch.argmax((roots - s_c).abs())]
-                C2 = c + s_other * d
-                if (C2 - C).norm() < 0.02:
-                    continue
-                jj = j.clone()
-                jj[ib] = C2
-                # the rest of the chain moves rigidly with the flipped child
-                below = chain[chain.index(b) + 1:]
-                for q in below:
-                    n = f"{side}_{q}"
-                    if n in model.joint_names:
-                        iq = model.joint_names.index(n)
-                        jj[iq] = j[iq] + (C2 - C)
-                out.append(jj)
-    return torch.stack(out) if out else j.new_zeros(0, *j.shape)
 
 
 def initialize_from_clicks(model, camera, features, init, k: int = 7, config: InitConfig | None = None,

@@ -64,7 +64,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    progress: bool = True, cost: CostConfig | None = None, velocity: float = 0.8,
                    particles: int | None = None, layers: int = 5, survival: float = 0.5, diffusion: float = 0.5,
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
-                   flow_preset: str = "ultrafast", dynamics: float = 0.0, memory: float = 0.0,
+                   flow_preset: str = "ultrafast", dynamics: float = 0.0, memory: float = 0.0, jumps: int = 0,
                    pf_start: str = "best") -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
@@ -80,7 +80,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--survival", 0 < survival < 1, survival), ("--diffusion", diffusion >= 0, diffusion),
               ("--samples", samples >= 1, samples), ("--css-scale", css_scale > 0, css_scale),
               ("--dynamics", dynamics >= 0, dynamics), ("--memory", 0 <= memory < 1, memory),
-              ("--iterations", iterations >= 1, iterations),
+              ("--iterations", iterations >= 1, iterations), ("--jumps", jumps >= 0, jumps),
               ("--flow-preset", flow_preset in ("ultrafast", "fast", "medium"), flow_preset),
               ("--pf-start", pf_start in ("best", "pool"), pf_start)]
     for opt, ok, v in checks:
@@ -112,7 +112,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     d = PAPER_DEFAULTS[kind]
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
-                    dynamics=dynamics, memory=memory)
+                    dynamics=dynamics, memory=memory, jumps=jumps)
     if method == "single":
         cfg.hypotheses = 1
     particle = method in ("condensation", "apf")
@@ -137,7 +137,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
                         "factor": cfg.factor, "iterations": cfg.iterations, "velocity": cfg.velocity, "seed": seed,
                         "frames": [rng.start, rng.stop], "robust": (cost or CostConfig()).robust,
-                        "flow_preset": flow_preset, "dynamics": dynamics, "memory": memory}}
+                        "flow_preset": flow_preset, "dynamics": dynamics, "memory": memory,
+                                     "jumps": jumps}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
     if particle:
