@@ -167,3 +167,18 @@ def test_compare_time_budget(body_seq, tmp_path):
     assert n >= 8
     assert rows["apf"]["evaluations_per_frame"][0] == 2 * n + 1          # N per layer × 2 layers + the estimate
     assert s["budget"] == "time" and (tmp_path / "c" / "body" / "apf-seed0.json").is_file()
+
+
+def test_compare_on_the_arm(tmp_path):
+    """--model arm: every method tracks the clicked arm (3 joints, k = 3 for mht), same budget."""
+    from torchtrack.compare import compare
+    from torchtrack.data.experiments import make_sequence
+    seq = tmp_path / "arm"
+    make_sequence("arm", seq, frames=3, seed=0)
+    s = compare([seq], methods=("mht", "condensation"), seeds=1, out=tmp_path / "c", frames="0:3", iterations=2,
+                progress=False, model="arm")
+    rows = s["results"]["arm"]
+    assert s["model"] == "arm" and rows["mht"]["settings"]["hypotheses"] == 3
+    assert abs(rows["condensation"]["evaluations_per_frame"][0] - rows["mht"]["evaluations_per_frame"][0]) <= 2
+    res = json.loads((tmp_path / "c" / "arm" / "condensation-seed0.json").read_text())
+    assert res["joints"] == ["r_shoulder", "r_elbow", "r_wrist"] and np.array(res["joints3d"]).shape == (3, 3, 3)

@@ -272,7 +272,8 @@ def cmd_compare(args) -> int:
         raise InputError(f"budget factors must be positive, got {args.sweep!r}", None, "--sweep")
     s = compare(args.seq, methods=[m.strip() for m in args.methods.split(",") if m.strip()], seeds=args.seeds,
                 out=args.out, budget=None if args.budget == "none" else args.budget, sweep=sweep,
-                frames=args.frames, layers=args.layers, iterations=args.iterations, progress=not args.quiet)
+                frames=args.frames, layers=args.layers, iterations=args.iterations, progress=not args.quiet,
+                model=args.model)
     print(json.dumps({"out": str(args.out), "mean_over_sequences": s["mean_over_sequences"]}))
     return 0
 
@@ -413,6 +414,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", help="A:B, frames to track (default all)")
     p.add_argument("--layers", type=int, default=5, help="annealing layers of apf")
     p.add_argument("--iterations", type=int, default=6, help="optimiser iterations per frame (mht, single, css)")
+    p.add_argument("--model", default="human",
+                   help="human | arm (the arm each sequence's init.json clicks) | arm_left | PATH; k is the paper's")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--compile", action="store_true", help="torch.compile the cost's elementwise kernels (a warm compile costs seconds, a cold one a minute; then the cost runs 1.5-2x faster on large pools); same as TORCHTRACK_COMPILE=1")

@@ -30,13 +30,13 @@ import numpy as np
 from .data.sequence import load_gt
 from .errors import InputError
 from .eval.metrics import evaluate
-from .track.run import METHODS, track_sequence, write_result
+from .track.run import METHODS, PAPER_DEFAULTS, track_sequence, write_result
 
 DETERMINISTIC = ("mht", "single")
 METRICS = ("mpjpe_mm", "pa_mpjpe_mm", "error_2d_px", "frames_under_10px", "time_per_frame_s", "evaluations_per_frame")
 
 
-def _time_per_eval(seq, cache, seed):
+def _time_per_eval(seq, cache, seed, model: str = "human"):
     """(a, b): seconds of one cost call of B hypotheses ≈ a + b B, on the sequence's second frame."""
     import torch
 
@@ -48,7 +48,7 @@ def _time_per_eval(seq, cache, seed):
     i0, i1 = s.frame(0), s.frame(min(1, len(s) - 1))
     f = compute_features(i1, i0, FeatureConfig())
     pool = next(iter(cache.values()))[0] if cache else None
-    m = BodyModel("human")
+    m = BodyModel(_model_for_timing(model, seq))
     if pool is None or pool.shape[1] != m.dim:
         pool = m.layout.vector(batch=1)
     obj = Objective(m, s.camera, f, x_prev=pool[:1])
@@ -64,6 +64,13 @@ def _time_per_eval(seq, cache, seed):
         t[B] = best
     b = max((t[128] - t[16]) / 112, 1e-6)
     return max(t[16] - 16 * b, 0.0), b
+
+
+def _model_for_timing(model: str, seq) -> str:
+    """The model ``track`` builds for ``model`` on ``seq`` (``arm``: the clicked arm)."""
+    from .data.sequence import load_init
+    from .track.run import choose_model
+    return choose_model(model, load_init(Path(seq) / "init.json")) if model == "arm" else model
 
 
 def _settings(method, factor, budget, ref, k, iters, layers, time_model):
@@ -94,8 +101,10 @@ def _settings(method, factor, budget, ref, k, iters, layers, time_model):
 
 def compare(sequences, methods=("mht", "single", "css", "condensation", "apf"), seeds: int = 1, out="compare",
             budget: str | None = "evaluations", sweep=(1.0,), frames: str | None = None, layers: int = 5,
-            iterations: int = 6, progress: bool = True) -> dict:
-    """Run the comparison and write its files (see the module doc); returns summary.json's dict."""
+            iterations: int = 6, progress: bool = True, model: str = "human") -> dict:
+    """Run the comparison and write its files (see the module doc); returns summary.json's dict.
+    ``model``: ``human`` (default), ``arm`` (the arm that each sequence's init.json clicks), or
+    any model ``track`` takes; k is the paper's for it (7 body, 3 arm)."""
     for m in methods:
         if m not in METHODS:
             raise InputError(f"unknown method '{m}' (known: {', '.join(METHODS)})", None, "--methods")
@@ -116,7 +125,7 @@ def compare(sequences, methods=("mht", "single", "css", "condensation", "apf"), 
         d = out / name
         d.mkdir(parents=True, exist_ok=True)
         cache: dict = {}
-        k = 7
+        k = PAPER_DEFAULTS["arm" if str(model).startswith("arm") else "human"]["hypotheses"]
         ref = None
         time_model = None
         runs = {}
@@ -127,11 +136,11 @@ def compare(sequences, methods=("mht", "single", "css", "condensation", "apf"), 
                 if factor != 1.0 and method == "single":
                     continue
                 if budget == "time" and time_model is None and method not in DETERMINISTIC:
-                    time_model = _time_per_eval(s, cache, 0)
+                    time_model = _time_per_eval(s, cache, 0, model)
                 kw = _settings(method, factor, budget, ref, k, iterations, layers, time_model)
                 results = []
                 for seed in range(seeds if method not in DETERMINISTIC else 1):
-                    res = track_sequence(s, method=method, frames=frames, seed=seed, progress=progress,
+                    res = track_sequence(s, model=model, method=method, frames=frames, seed=seed, progress=progress,
                                          init_cache=cache, iterations=iterations, layers=layers, **kw)
                     ev = evaluate(res, gt)
                     results.append((seed, res, ev))
@@ -152,7 +161,7 @@ def compare(sequences, methods=("mht", "single", "css", "condensation", "apf"), 
         rows[name] = {m: runs[(m, 1.0)][0] for m in methods}
         _plot_over_time(d / "error_over_time.png", name, runs, methods)
     summary = {"sequences": [str(s) for s in seqs], "methods": list(methods), "seeds": seeds, "budget": budget,
-               "sweep": sweep, "frames": frames, "results": rows,
+               "sweep": sweep, "frames": frames, "model": model, "results": rows,
                "accuracy_vs_time": {m: [{"time_per_frame_s": t, "mpjpe_mm": e, "error_2d_px": e2, "budget_factor": f}
                                          for t, e, e2, f in pts] for m, pts in budget_points.items()}}
     overall = {}
