@@ -169,8 +169,7 @@ def _inside_reference(m, x, state, node, other):
 
 @pytest.mark.parametrize("name", ["human", "arm"])
 def test_inside_neighbours_matches_reference(name, human64, arm64):
-    """The fast test finds every buried node of the near pairs, and nothing that no adjacent
-    part's volume holds."""
+    """The fast test finds exactly the buried nodes of the near pairs (the model's pair list)."""
     m = human64 if name == "human" else arm64
     g = torch.Generator().manual_seed(3)
     x = random_pose(m, g, batch=24)              # random joint angles, sizes, squareness, tapering
@@ -179,5 +178,5 @@ def test_inside_neighbours_matches_reference(name, human64, arm64):
     near = _inside_reference(m, x, st, m._pair_node, m._pair_other)
     allp = [(n, o) for p, o in m.part_adjacency.tolist() for n in range(*m.part_slices[p])]
     full = _inside_reference(m, x, st, torch.tensor([a for a, _ in allp]), torch.tensor([b for _, b in allp]))
-    assert near.sum() > 20
-    assert not (near & ~got).any() and not (got & ~full).any()
+    assert near.sum() > 20 and (full & ~near).any()      # some buried nodes lie outside the near pairs
+    assert torch.equal(got, near) and not (got & ~full).any()

@@ -221,6 +221,11 @@ class BodyModel:
             start += hi - lo
         self._range_node = (torch.cat(rn) if rn else torch.zeros(0, dtype=torch.long)).to(self.device)
         self._range_other = (torch.cat(ro) if ro else torch.zeros(0, dtype=torch.long)).to(self.device)
+        # which range entries are (node, part) pairs (the ranges also span nodes between them)
+        pair_key = set(zip(pn.tolist(), po.tolist()))
+        self._range_pair = torch.tensor([(int(n), int(o)) in pair_key for n, o in
+                                         zip(self._range_node.tolist(), self._range_other.tolist())],
+                                        dtype=torch.bool, device=self.device)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -361,7 +366,7 @@ class BodyModel:
         function with tapering undone (bending ignored), F < (1 − margin).
 
         The (node, adjacent part) pairs are those within twice the adjacent part's size in the
-        rest pose, held as one contiguous node range per (part, adjacent part): each range moves
+        rest pose, held in one contiguous node range per (part, adjacent part): each range moves
         into the adjacent part's canonical frame, scaled by its sizes, with one matrix product;
         the inside-outside function is evaluated only where that point lies in the part's
         bounding box (widened by the tapering), which holds every point with F < 1."""
@@ -378,7 +383,7 @@ class BodyModel:
         nodes = state.nodes
         for lo, hi, o, s in self._bury_ranges:
             u[:, s:s + hi - lo] = torch.baddbmm(offs[:, o, None], nodes[:, lo:hi], Rs[:, o])
-        box = _in_box(u, sp)
+        box = _in_box(u, sp) & self._range_pair
         Qr, P = u.shape[1], sp.shape[1]
         flat = torch.nonzero(box.view(-1)).squeeze(1)                     # b · Qr + q
         b, q, hit = _inside_test(u, sp, flat, self._range_other, Qr, P, margin)
