@@ -214,3 +214,29 @@ def test_track_missing_frames_and_empty_video(tmp_path, body_seq):
     r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(body_seq), "--out", str(tmp_path / "r.json"),
                         "--model", "arm", "--init", str(tmp_path / "arm_init.json")], capture_output=True, text=True)
     assert r.returncode == 2 and "needs clicks of a shoulder, an elbow and a wrist" in r.stderr
+
+
+def test_headings_compare_modulo_a_full_turn():
+    """The root's heading spans ±4π: x and x + 2π are one pose. Pruning merges them, the
+    velocity between them is zero, the canonical form stays within the bounds. (A hypothesis at
+    yaw −8° and its twin at 352° once made the constant-velocity prediction add 0.8 · 360°.)"""
+    from torchtrack.track.hypotheses import prune
+    from torchtrack.track.run import _parents
+    m = BodyModel("human", dtype=torch.float64)
+    L = m.layout
+    iy = L.index("root_yaw")
+    assert L.periodic.nonzero().flatten().tolist() == [iy]
+    a = L.vector({"root_yaw": -8 * D, "l_elbow_flex": 0.5}, dtype=torch.float64)
+    b = a.clone()
+    b[iy] += 2 * math.pi
+    c = a.clone()
+    c[iy] += 30 * D
+    assert torch.allclose(L.difference(b, a), torch.zeros_like(a), atol=1e-12)
+    assert abs(float(L.difference(c, b)[iy]) - 30 * D) < 1e-12
+    X = torch.stack([a, b, c])
+    keep = prune(X, torch.tensor([0.1, 0.05, 0.2]), 3, L.metric(), 0.5, L.periodic)
+    assert keep.tolist() == [1, 2]                                   # a is b's twin
+    assert prune(X, torch.tensor([0.1, 0.05, 0.2]), 3, L.metric(), 0.5).numel() == 3   # without: kept
+    can = L.canonical(torch.stack([b, b + 0 * b, a]))
+    assert torch.allclose(can[0], a) and bool(((can >= L.lower) & (can <= L.upper)).all())
+    assert torch.equal(_parents(a[None], torch.stack([c, b]), L), b[None])   # nearest modulo 2π

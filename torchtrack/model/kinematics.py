@@ -142,6 +142,31 @@ class ParameterLayout:
         d = torch.where(over, x - hi, torch.where(under, x - lo, torch.zeros_like(x)))
         return 0.5 * (w * d * d).sum(-1), w * d, w * (over | under)
 
+    @property
+    def periodic(self) -> torch.Tensor:
+        """(D,) bool: angles whose bounds span a full turn or more (the root's heading): x and
+        x ± 2π are the same pose."""
+        ang = torch.tensor([k in ("root", "joint") and not n.startswith(("root_tx", "root_ty", "root_tz"))
+                            for n, k in zip(self.names, self.kinds)])
+        return ang & ((self.upper - self.lower) >= 2 * math.pi - 1e-9)
+
+    def difference(self, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+        """a − b (..., D) with the periodic angles wrapped into [−π, π): the shortest step from b
+        to a."""
+        d = a - b
+        per = self.periodic.to(d.device)
+        if not bool(per.any()):
+            return d
+        return torch.where(per, torch.remainder(d + math.pi, 2 * math.pi) - math.pi, d)
+
+    def canonical(self, x: torch.Tensor) -> torch.Tensor:
+        """x (..., D) with the periodic angles wrapped into [−π, π) (the same poses; inside the
+        bounds, which span more)."""
+        per = self.periodic.to(x.device)
+        if not bool(per.any()):
+            return x
+        return torch.where(per, torch.remainder(x + math.pi, 2 * math.pi) - math.pi, x)
+
     def clamp(self, x: torch.Tensor) -> torch.Tensor:
         """Project x: (..., D) onto the box [lower, upper]."""
         lo = self.lower.to(dtype=x.dtype, device=x.device)

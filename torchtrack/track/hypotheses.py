@@ -21,6 +21,7 @@ each (ns = 3, pf = 1).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import torch
@@ -88,12 +89,17 @@ def dynamics_precision(metric: torch.Tensor, free: torch.Tensor, sigma: float, n
     return torch.where(free.to(metric.device), metric / (sigma ** 2 * n_nodes), torch.zeros_like(metric))
 
 
-def prune(x: torch.Tensor, cost: torch.Tensor, k: int, metric: torch.Tensor, min_separation: float):
+def prune(x: torch.Tensor, cost: torch.Tensor, k: int, metric: torch.Tensor, min_separation: float,
+          periodic: torch.Tensor | None = None):
     """The k lowest-cost rows of x (S, D), skipping rows closer than ``min_separation`` in the
-    metric to a row already kept. Returns the kept indices (≤ k), in cost order."""
+    metric to a row already kept. ``periodic`` (D,) bool: angles compared modulo 2π (the root's
+    heading: x and x + 2π are one pose). Returns the kept indices (≤ k), in cost order."""
     order = torch.argsort(torch.where(torch.isfinite(cost), cost, torch.full_like(cost, float("inf"))))
     xs = x[order]
-    d2 = ((xs.unsqueeze(1) - xs.unsqueeze(0)) ** 2 * metric).sum(-1)          # (S, S)
+    diff = xs.unsqueeze(1) - xs.unsqueeze(0)
+    if periodic is not None and bool(periodic.any()):
+        diff = torch.where(periodic.to(diff.device), torch.remainder(diff + math.pi, 2 * math.pi) - math.pi, diff)
+    d2 = (diff ** 2 * metric).sum(-1)                                          # (S, S)
     close = d2 < min_separation ** 2
     keep = torch.zeros(len(order), dtype=torch.bool, device=x.device)
     blocked = torch.zeros_like(keep)
@@ -172,7 +178,7 @@ class MultipleHypothesisTracker:
             samples, parent = torch.cat([samples, jx]), torch.cat([parent, top[jp]])
         samples = torch.maximum(torch.minimum(samples, self.upper), self.lower)
         scores = obj.edge_cost(samples)
-        keep = prune(samples, scores, cfg.hypotheses, self.metric, cfg.min_separation)
+        keep = prune(samples, scores, cfg.hypotheses, self.metric, cfg.min_separation, m.layout.periodic)
         return FrameResult(x, cost, sig, best, samples[keep], scores[keep],
                            {"samples": samples.shape[0], "evaluations": obj.evaluations,
                             "next_score": acc[parent[keep]]})

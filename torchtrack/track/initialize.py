@@ -128,8 +128,8 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
     else:
         free3 = L.mask("x_a")
         r3 = minimize(prob, X, lo, hi, W, free3, opts)
-    X, c = r3.x, r3.cost
-    keep = prune(X, c, k, W, 0.5)
+    X, c = L.canonical(r3.x), r3.cost                     # headings modulo 2π: duplicates merge
+    keep = prune(X, c, k, W, 0.5, L.periodic)
     pool, pc = X[keep], c[keep]
     if len(pool) < k:                                                        # fill along uncertain directions
         b = int(torch.argmin(c))
@@ -144,7 +144,7 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
         extra = L.clamp(torch.stack(extra))
         ec = obj.edge_cost(extra) + clicks.cost(extra)
         allx, allc = torch.cat([pool, extra]), torch.cat([pc, ec])
-        keep = prune(allx, allc, k, W, 0.5)
+        keep = prune(allx, allc, k, W, 0.5, L.periodic)
         pool, pc = allx[keep], allc[keep]
     err = (cam.project(model.joints(pool[:1])[:, idx])[0] - target).norm(dim=-1)
     info = {"clicked": names, "flips_tried": int(len(flips)), "candidates": int(X.shape[0]),

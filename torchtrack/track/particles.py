@@ -287,7 +287,7 @@ class CovarianceScaledTracker:
                       OptimOptions(max_iter=cfg.sample_iterations))
         allx = torch.cat([x, rs.x])
         allc = torch.cat([cost, rs.cost])
-        keep = prune(allx, allc, cfg.hypotheses, self.metric, cfg.min_separation)
+        keep = prune(allx, allc, cfg.hypotheses, self.metric, cfg.min_separation, self.model.layout.periodic)
         best = int(torch.argmin(cost))
         out = FrameResult(x, cost, sig[:, :3], best, allx[keep], allc[keep],
                           {"samples": samples.shape[0], "evaluations": obj.evaluations + obj_s.evaluations})

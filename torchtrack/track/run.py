@@ -183,7 +183,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
             pool_score = r.extra.get("next_score")
             out["evaluations_per_frame"].append(int(r.extra.get("evaluations", 0)))
             best = r.x[r.best]
-            velocity = None if last is None else best - last
+            velocity = None if last is None else m.layout.difference(best, last)   # headings modulo 2π
             last = best
             j = m.joints(best[None])[0]
             jc = camd.to_camera(j)
@@ -195,8 +195,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
             out["hypotheses"].append({"cost": r.cost.double().numpy().round(6).tolist(),
                                       "sigmas": r.sigmas.double().numpy().round(5).tolist(),
                                       "x": r.x.double().numpy().round(5).tolist()})
-            pool = r.next_pool
-            prev_pool = _parents(pool, r.x)
+            pool = m.layout.canonical(r.next_pool)
+            prev_pool = _parents(pool, r.x, m.layout)
             prev_img = img
             out["time_per_frame"].append(round(time.perf_counter() - t0, 4))
             if overlay:
@@ -211,10 +211,13 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     return out
 
 
-def _parents(pool: torch.Tensor, optimised: torch.Tensor) -> torch.Tensor:
-    """For each next-frame hypothesis, the optimised hypothesis it came from (nearest), whose image
-    points the flow term moves to the next frame."""
-    d = ((pool.unsqueeze(1) - optimised.unsqueeze(0)) ** 2).sum(-1)
+def _parents(pool: torch.Tensor, optimised: torch.Tensor, layout=None) -> torch.Tensor:
+    """For each next-frame hypothesis, the optimised hypothesis it came from (nearest, headings
+    modulo 2π), whose image points the flow term moves to the next frame."""
+    diff = pool.unsqueeze(1) - optimised.unsqueeze(0)
+    if layout is not None:
+        diff = layout.difference(pool.unsqueeze(1), optimised.unsqueeze(0))
+    d = (diff ** 2).sum(-1)
     return optimised[d.argmin(1)]
 
 
