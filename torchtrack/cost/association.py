@@ -103,7 +103,8 @@ def _line_strength(uv, direction, t, maps, to_grid, edge_scale: float, threshold
 @fused
 def _line_grid(uv, direction, t, to_grid):
     """(1, K, S, 2) the points uv + t · direction in grid_sample's normalised coordinates."""
-    return torch.addcmul((uv * to_grid - 1).unsqueeze(1), t.view(1, -1, 1), (direction * to_grid).unsqueeze(1)).unsqueeze(0)
+    g = torch.addcmul((uv * to_grid - 1).unsqueeze(1), t.view(1, -1, 1), (direction * to_grid).unsqueeze(1))
+    return g.unsqueeze(0)
 
 
 @fused

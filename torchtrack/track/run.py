@@ -137,8 +137,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
                         "factor": cfg.factor, "iterations": cfg.iterations, "velocity": cfg.velocity, "seed": seed,
                         "frames": [rng.start, rng.stop], "robust": (cost or CostConfig()).robust,
-                        "flow_preset": flow_preset, "dynamics": dynamics, "memory": memory,
-                                     "jumps": jumps}}
+                        "flow_preset": flow_preset, "dynamics": dynamics, "memory": memory, "jumps": jumps}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
     if particle:
