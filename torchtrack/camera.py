@@ -18,6 +18,11 @@ import torch
 from .errors import InputError, read_json
 
 
+def in_rect(uv: torch.Tensor, width: float, height: float) -> torch.Tensor:
+    """(..., 2) pixels → (...,) bool, inside a width × height image (pixel centres at integers)."""
+    return (uv[..., 0] >= -0.5) & (uv[..., 0] <= width - 0.5) & (uv[..., 1] >= -0.5) & (uv[..., 1] <= height - 0.5)
+
+
 class Camera:
     """Pinhole camera.
 
@@ -112,8 +117,7 @@ class Camera:
 
     def in_image(self, uv: torch.Tensor) -> torch.Tensor:
         """(..., 2) pixels → (...,) bool, inside the image rectangle."""
-        return (uv[..., 0] >= -0.5) & (uv[..., 0] <= self.width - 0.5) & \
-               (uv[..., 1] >= -0.5) & (uv[..., 1] <= self.height - 0.5)
+        return in_rect(uv, self.width, self.height)
 
     @property
     def center(self) -> torch.Tensor:

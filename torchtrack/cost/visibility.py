@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import torch
 
+from ..camera import in_rect
 from ..fused import fused
 from ..raster import decode_keys, zbuffer_keys
 
@@ -53,20 +54,22 @@ class Visibility:
     def depth_label_at(self, uv: torch.Tensor, batch: torch.Tensor):
         """Depth (+inf: no body) and part label (−1: no body) of the pool's z-buffer at pixels
         uv (K, 2) of hypotheses batch (K,)."""
-        B, h, w = self.zkeys.shape
-        low = (uv + 0.5) * self.scale - 0.5
-        px = low[:, 0].round().clamp(0, w - 1).long()
-        py = low[:, 1].round().clamp(0, h - 1).long()
-        return decode_keys(self.zkeys.view(-1)[(batch * h + py) * w + px], uv.dtype)
+        return decode_keys(keys_at(self.zkeys, uv, batch, self.scale), uv.dtype)
 
     def label_at(self, uv: torch.Tensor, batch: torch.Tensor) -> torch.Tensor:
         """Part label of the pool's z-buffer (−1: no body) at pixels uv (K, 2) of hypotheses batch (K,)."""
         return self.depth_label_at(uv, batch)[1]
 
 
+def facing_values(nodes: torch.Tensor, normals: torch.Tensor, camera_center: torch.Tensor) -> torch.Tensor:
+    """(B, N) n · (p − c) of nodes (B, N, 3) with normals (B, N, 3) seen from the camera centre (3,):
+    negative on front-facing nodes."""
+    return ((nodes - camera_center.to(nodes)) * normals).sum(-1)
+
+
 def back_facing(nodes: torch.Tensor, normals: torch.Tensor, camera_center: torch.Tensor) -> torch.Tensor:
     """(B, N) bool: nodes (B, N, 3) whose normals (B, N, 3) face away from the camera centre (3,)."""
-    return ((nodes - camera_center.to(nodes)) * normals).sum(-1) >= 0
+    return facing_values(nodes, normals, camera_center) >= 0
 
 
 def occluding_contour(front: torch.Tensor, neighbours: torch.Tensor) -> torch.Tensor:
@@ -75,7 +78,50 @@ def occluding_contour(front: torch.Tensor, neighbours: torch.Tensor) -> torch.Te
     Args:
         front: (B, N) front-facing mask. neighbours: (N, 4) grid neighbours of each node.
     """
-    return front & (~front[:, neighbours]).any(-1)
+    back = ~front
+    return front & (back[:, neighbours[:, 0]] | back[:, neighbours[:, 1]] | back[:, neighbours[:, 2]]
+                    | back[:, neighbours[:, 3]])
+
+
+def zbuffer_size(width: int, height: int, scale: float) -> tuple[int, int]:
+    """(w, h) of the occlusion z-buffer at ``scale`` of a width × height image."""
+    return max(1, math.ceil(width * scale)), max(1, math.ceil(height * scale))
+
+
+def _zbuffer_pixel(uv: torch.Tensor, scale: float, h: int, w: int) -> torch.Tensor:
+    """(...) long: row-major index of the z-buffer pixel (h × w, at ``scale``) nearest to image
+    points uv (..., 2), clamped to the buffer."""
+    low = (uv + 0.5) * scale - 0.5
+    px = low[..., 0].round().clamp(0, w - 1).long()
+    py = low[..., 1].round().clamp(0, h - 1).long()
+    return py * w + px
+
+
+def keys_at(zkeys: torch.Tensor, uv: torch.Tensor, batch: torch.Tensor, scale: float) -> torch.Tensor:
+    """(K,) z-buffer keys of hypotheses ``batch`` (K,) at image points uv (K, 2); zkeys: (B, h, w)."""
+    _, h, w = zkeys.shape
+    return zkeys.reshape(-1).index_select(0, batch * (h * w) + _zbuffer_pixel(uv, scale, h, w))
+
+
+def _behind_other(keys: torch.Tensor, part: torch.Tensor, depth: torch.Tensor, tol: float) -> torch.Tensor:
+    """bool: points of ``part`` at ``depth`` behind a different part's surface (z-buffer ``keys``)
+    by more than ``tol``. All arguments broadcast."""
+    z_at, l_at = decode_keys(keys, depth.dtype)
+    return (l_at >= 0) & (l_at != part) & (z_at < depth - tol)
+
+
+@fused
+def _faces_touching(front: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
+    """(B, F) bool: faces (F, 3) with a vertex in the (B, N) mask ``front``."""
+    return front[:, faces[:, 0]] | front[:, faces[:, 1]] | front[:, faces[:, 2]]
+
+
+@fused
+def _occluded(front, uv, keys, node_part, depth, scale: float, tol: float):
+    """(B, N) bool: front-facing nodes behind a different part in the pool's z-buffer keys (B, h, w)."""
+    _, h, w = keys.shape
+    at = torch.gather(keys.reshape(keys.shape[0], -1), 1, _zbuffer_pixel(uv, scale, h, w))
+    return front & _behind_other(at, node_part.unsqueeze(0), depth, tol)
 
 
 def occlusion(uv: torch.Tensor, depth: torch.Tensor, front: torch.Tensor, node_part: torch.Tensor,
@@ -91,16 +137,12 @@ def occlusion(uv: torch.Tensor, depth: torch.Tensor, front: torch.Tensor, node_p
         width, height: image size; scale: resolution of the z-buffer relative to the image.
         tol: depth margin (m) by which the other part must be nearer.
     """
-    w, h = max(1, math.ceil(width * scale)), max(1, math.ceil(height * scale))
+    w, h = zbuffer_size(width, height, scale)
     low = (uv + 0.5) * scale - 0.5
-    fmask = front[:, faces].any(-1)                                   # (B, F): faces touching the front
-    key = zbuffer_keys(low, depth, faces, node_part[faces[:, 0]], w, h, fmask)
-    px = low[..., 0].round().clamp(0, w - 1).int()
-    py = low[..., 1].round().clamp(0, h - 1).int()
-    b = torch.arange(uv.shape[0], device=uv.device, dtype=torch.int32).unsqueeze(1)
-    z_at, l_at = decode_keys(key.view(-1)[((b * h + py) * w + px).long()], depth.dtype)
-    occ = front & (l_at >= 0) & (l_at != node_part.unsqueeze(0)) & (z_at < depth - tol)
+    key = zbuffer_keys(low, depth, faces, node_part[faces[:, 0]], w, h, _faces_touching(front, faces))
+    occ = _occluded(front, uv, key, node_part, depth, float(scale), float(tol))
     return (occ, key) if return_keys else occ
+
 
 @dataclass
 class RimPoints:
@@ -124,9 +166,6 @@ class RimPoints:
     uv: torch.Tensor
     depth: torch.Tensor
     part: torch.Tensor
-
-    def select(self, keep: torch.Tensor) -> "RimPoints":
-        return RimPoints(*(getattr(self, f)[keep] for f in self.__dataclass_fields__))
 
 
 @fused
@@ -154,14 +193,8 @@ def _rim_crossings(flat, a, bnb, s, uv, depth, buried, zkeys, node_part, scale: 
     part = node_part.index_select(0, ia)
     bur = buried.reshape(-1)
     hid = bur.index_select(0, fa) | bur.index_select(0, fb)
-    _, h, w = zkeys.shape
-    low = (uvr + 0.5) * scale - 0.5
-    px = low[:, 0].round().clamp(0, w - 1).long()
-    py = low[:, 1].round().clamp(0, h - 1).long()
-    z_at, l_at = decode_keys(zkeys.reshape(-1).index_select(0, (bi * h + py) * w + px), uvr.dtype)
-    hid = hid | ((l_at >= 0) & (l_at != part) & (z_at < dep - tol))
-    inside = (uvr[:, 0] >= -0.5) & (uvr[:, 0] <= width - 0.5) & (uvr[:, 1] >= -0.5) & (uvr[:, 1] <= height - 0.5)
-    return bi, ia, ib, fa, fb, t, uvr, dep, part, ~hid & inside & (dep > 1e-3)
+    hid = hid | _behind_other(keys_at(zkeys, uvr, bi, scale), part, dep, tol)
+    return bi, ia, ib, fa, fb, t, uvr, dep, part, ~hid & in_rect(uvr, width, height) & (dep > 1e-3)
 
 
 def rim_points(nodes: torch.Tensor, normals: torch.Tensor, uv: torch.Tensor, depth: torch.Tensor, camera, model,
@@ -170,10 +203,7 @@ def rim_points(nodes: torch.Tensor, normals: torch.Tensor, uv: torch.Tensor, dep
     another part in the pool's z-buffer. nodes, normals: (B, N, 3); uv: (B, N, 2); depth: (B, N).
     The rim point's image position and depth interpolate its nodes' with the same t, so its
     Jacobian is exactly (1 − t) J_a + t J_b."""
-    s = visibility_.facing
-    if s is None:
-        s = ((nodes - camera.center.to(nodes)) * normals).sum(-1)      # (B, N), < 0: front
-    B, N = s.shape
+    s = visibility_.facing                                            # (B, N), < 0: front
     a, bnb = model.rim_edges
     front = s < 0
     cross = front[:, a] != front[:, bnb]
@@ -207,48 +237,21 @@ def node_visibility(nodes, normals, uv, depth, model, camera, scale: float = 0.2
     they are not on the outer surface and join no other mask.
     """
     buried = torch.zeros_like(depth, dtype=torch.bool) if buried is None else buried
-    faces = model.occluder_faces
-    facing, low, fmask = _facing(nodes, normals, camera.center.to(nodes), uv, faces, float(scale))
-    w, h = max(1, math.ceil(camera.width * scale)), max(1, math.ceil(camera.height * scale))
-    keys = zbuffer_keys(low, depth, faces, model.node_part[faces[:, 0]], w, h, fmask)
-    at = torch.gather(keys.view(keys.shape[0], -1), 1, _pixel_index(low, h, w))   # (B, N) keys at the nodes
-    masks = _node_masks(facing, at, uv, depth, buried, model.node_part, model.node_neighbours, float(tol),
-                        float(camera.width), float(camera.height))
+    facing = facing_values(nodes, normals, camera.center)
+    front = facing < 0
+    occ, keys = occlusion(uv, depth, front, model.node_part, model.occluder_faces, camera.width, camera.height,
+                          scale, tol, return_keys=True)
+    masks = _node_masks(front, occ, uv, depth, buried, model.node_neighbours, float(camera.width),
+                        float(camera.height))
     return Visibility(*masks, keys, scale, facing)
 
 
 @fused
-def _pixel_index(low, h: int, w: int):
-    """(B, N) long: row-major index of the pixel nearest to each point low (B, N, 2) in an h × w
-    image (clamped to it)."""
-    px = low[..., 0].round().clamp(0, w - 1).long()
-    py = low[..., 1].round().clamp(0, h - 1).long()
-    return py * w + px
-
-
-@fused
-def _facing(nodes, normals, center, uv, faces, scale: float):
-    """n · (p − c) (B, N) (negative: front-facing), the node pixels at the z-buffer's ``scale``
-    (B, N, 2), and the occluder faces touching a front-facing node (B, F)."""
-    facing = ((nodes - center) * normals).sum(-1)
-    front = facing < 0
-    fmask = front[:, faces[:, 0]] | front[:, faces[:, 1]] | front[:, faces[:, 2]]
-    return facing, (uv + 0.5) * scale - 0.5, fmask
-
-
-@fused
-def _node_masks(facing, at, uv, depth, buried, node_part, neighbours, tol: float, width: float, height: float):
+def _node_masks(front, occ, uv, depth, buried, neighbours, width: float, height: float):
     """The masks of ``Visibility`` (buried, back, contour, interior, occluded, outside) from the
-    facing values, the pool's z-buffer keys at each node's pixel ``at`` (B, N), and the grid
-    neighbours (N, 4)."""
-    back = facing >= 0
-    front = ~back
-    inside = (uv[..., 0] >= -0.5) & (uv[..., 0] <= width - 0.5) & (uv[..., 1] >= -0.5) & \
-             (uv[..., 1] <= height - 0.5) & (depth > 1e-3)
-    z_at, l_at = decode_keys(at, depth.dtype)
-    occ = front & (l_at >= 0) & (l_at != node_part.unsqueeze(0)) & (z_at < depth - tol)
+    front-facing and occluded masks (B, N) and the grid neighbours (N, 4)."""
+    inside = in_rect(uv, width, height) & (depth > 1e-3)
     surf = ~buried
     visible = front & inside & ~occ & surf
-    rim = front & (back[:, neighbours[:, 0]] | back[:, neighbours[:, 1]] | back[:, neighbours[:, 2]]
-                   | back[:, neighbours[:, 3]])
-    return buried, back & surf, rim & visible, visible & ~rim, occ & inside & surf, front & ~inside & surf
+    rim = occluding_contour(front, neighbours)
+    return buried, ~front & surf, rim & visible, visible & ~rim, occ & inside & surf, front & ~inside & surf
