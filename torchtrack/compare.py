@@ -30,7 +30,7 @@ import numpy as np
 from .data.sequence import load_gt
 from .errors import InputError
 from .eval.metrics import evaluate
-from .track.run import METHODS, PAPER_DEFAULTS, track_sequence, write_result
+from .track.run import METHODS, paper_defaults, track_sequence, write_result
 
 DETERMINISTIC = ("mht", "single")
 METRICS = ("mpjpe_mm", "pa_mpjpe_mm", "error_2d_px", "frames_under_10px", "time_per_frame_s", "evaluations_per_frame")
@@ -70,7 +70,7 @@ def _model_for_timing(model: str, seq) -> str:
     """The model ``track`` builds for ``model`` on ``seq`` (``arm``: the clicked arm)."""
     from .data.sequence import load_init
     from .track.run import choose_model
-    return choose_model(model, load_init(Path(seq) / "init.json")) if model == "arm" else model
+    return choose_model(model, load_init(Path(seq) / "init.json"))
 
 
 def _settings(method, factor, budget, ref, k, iters, layers, time_model):
@@ -125,7 +125,7 @@ def compare(sequences, methods=("mht", "single", "css", "condensation", "apf"), 
         d = out / name
         d.mkdir(parents=True, exist_ok=True)
         cache: dict = {}
-        k = PAPER_DEFAULTS["arm" if str(model).startswith("arm") else "human"]["hypotheses"]
+        k = paper_defaults(model)["hypotheses"]
         ref = None
         time_model = None
         runs = {}

@@ -82,6 +82,13 @@ def mirror_name(name: str) -> str | None:
     return None
 
 
+def wrap_periodic(x: torch.Tensor, periodic: torch.Tensor | None) -> torch.Tensor:
+    """x (..., D) with the columns of the (D,) bool mask ``periodic`` wrapped into [−π, π)."""
+    if periodic is None or not bool(periodic.any()):                  # a CPU mask: no device read
+        return x
+    return torch.where(periodic.to(x.device), torch.remainder(x + math.pi, 2 * math.pi) - math.pi, x)
+
+
 @dataclass
 class ParameterLayout:
     """The layout of x: one entry per parameter, in the order of x.
@@ -112,6 +119,9 @@ class ParameterLayout:
 
     def __post_init__(self):
         self._index = {n: i for i, n in enumerate(self.names)}
+        ang = torch.tensor([k in ("root", "joint") and not n.startswith(("root_tx", "root_ty", "root_tz"))
+                            for n, k in zip(self.names, self.kinds)])
+        self._periodic = ang & ((self.upper - self.lower) >= 2 * math.pi - 1e-9)
 
     @property
     def dim(self) -> int:
@@ -146,26 +156,17 @@ class ParameterLayout:
     def periodic(self) -> torch.Tensor:
         """(D,) bool: angles whose bounds span a full turn or more (the root's heading): x and
         x ± 2π are the same pose."""
-        ang = torch.tensor([k in ("root", "joint") and not n.startswith(("root_tx", "root_ty", "root_tz"))
-                            for n, k in zip(self.names, self.kinds)])
-        return ang & ((self.upper - self.lower) >= 2 * math.pi - 1e-9)
+        return self._periodic
 
     def difference(self, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
         """a − b (..., D) with the periodic angles wrapped into [−π, π): the shortest step from b
         to a."""
-        d = a - b
-        per = self.periodic.to(d.device)
-        if not bool(per.any()):
-            return d
-        return torch.where(per, torch.remainder(d + math.pi, 2 * math.pi) - math.pi, d)
+        return wrap_periodic(a - b, self._periodic)
 
     def canonical(self, x: torch.Tensor) -> torch.Tensor:
         """x (..., D) with the periodic angles wrapped into [−π, π) (the same poses; inside the
         bounds, which span more)."""
-        per = self.periodic.to(x.device)
-        if not bool(per.any()):
-            return x
-        return torch.where(per, torch.remainder(x + math.pi, 2 * math.pi) - math.pi, x)
+        return wrap_periodic(x, self._periodic)
 
     def clamp(self, x: torch.Tensor) -> torch.Tensor:
         """Project x: (..., D) onto the box [lower, upper]."""

@@ -21,12 +21,12 @@ each (ns = 3, pf = 1).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import torch
 
 from ..cost import CostConfig, Objective
+from ..model.kinematics import wrap_periodic
 from ..optim import BodyProblem, OptimOptions, minimize
 from .jumps import kinematic_jumps
 
@@ -96,10 +96,7 @@ def prune(x: torch.Tensor, cost: torch.Tensor, k: int, metric: torch.Tensor, min
     heading: x and x + 2π are one pose). Returns the kept indices (≤ k), in cost order."""
     order = torch.argsort(torch.where(torch.isfinite(cost), cost, torch.full_like(cost, float("inf"))))
     xs = x[order]
-    diff = xs.unsqueeze(1) - xs.unsqueeze(0)
-    if periodic is not None and bool(periodic.any()):
-        diff = torch.where(periodic.to(diff.device), torch.remainder(diff + math.pi, 2 * math.pi) - math.pi, diff)
-    d2 = (diff ** 2 * metric).sum(-1)                                          # (S, S)
+    d2 = (wrap_periodic(xs.unsqueeze(1) - xs.unsqueeze(0), periodic) ** 2 * metric).sum(-1)   # (S, S)
     close = d2 < min_separation ** 2
     keep = torch.zeros(len(order), dtype=torch.bool, device=x.device)
     blocked = torch.zeros_like(keep)

@@ -33,6 +33,11 @@ METHODS = ("mht", "single", "css", "condensation", "apf")
 PAPER_DEFAULTS = {"arm": dict(hypotheses=3, directions=1, factor=1), "human": dict(hypotheses=7, directions=3, factor=1)}
 
 
+def paper_defaults(name: str) -> dict:
+    """The paper's k, ns, pf for a model name (arm models: the arm's; else the body's)."""
+    return PAPER_DEFAULTS["arm" if str(name).startswith("arm") else "human"]
+
+
 def choose_model(model: str, init) -> str:
     """``arm`` follows the arm whose shoulder, elbow and wrist are clicked (``arm`` or ``arm_left``)."""
     if model != "arm":
@@ -108,8 +113,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     if ini.frame != rng.start:
         raise InputError(f"the clicks are on frame {ini.frame} but tracking starts at frame {rng.start}",
                          init_path, "frame")
-    kind = "arm" if name.startswith("arm") else "human"
-    d = PAPER_DEFAULTS[kind]
+    d = paper_defaults(name)
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
                     dynamics=dynamics, memory=memory, jumps=jumps)
@@ -121,7 +125,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     gen = torch.Generator().manual_seed(seed)
     # the arm's root (the shoulder's place and the torso's orientation) is fixed after the
     # initialisation: the paper's 7-DOF arm; the body tracks all of x_a
-    free = m.layout.mask("joint") if kind == "arm" else m.layout.mask("x_a")
+    free = m.layout.mask("joint") if name.startswith("arm") else m.layout.mask("x_a")
     if method == "css":
         tracker = CovarianceScaledTracker(m, cam, CSSConfig(hypotheses=cfg.hypotheses, samples=samples, scale=css_scale,
                                                             iterations=iterations), cost, free=free, generator=gen)
@@ -210,13 +214,10 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     return out
 
 
-def _parents(pool: torch.Tensor, optimised: torch.Tensor, layout=None) -> torch.Tensor:
+def _parents(pool: torch.Tensor, optimised: torch.Tensor, layout) -> torch.Tensor:
     """For each next-frame hypothesis, the optimised hypothesis it came from (nearest, headings
     modulo 2π), whose image points the flow term moves to the next frame."""
-    diff = pool.unsqueeze(1) - optimised.unsqueeze(0)
-    if layout is not None:
-        diff = layout.difference(pool.unsqueeze(1), optimised.unsqueeze(0))
-    d = (diff ** 2).sum(-1)
+    d = (layout.difference(pool.unsqueeze(1), optimised.unsqueeze(0)) ** 2).sum(-1)
     return optimised[d.argmin(1)]
 
 
