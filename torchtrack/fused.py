@@ -27,7 +27,6 @@ import warnings
 import torch
 
 _ENABLED = os.environ.get("TORCHTRACK_COMPILE", "0").strip().lower() not in ("", "0", "false", "no", "off")
-_REGISTRY: list = []
 
 
 def enabled() -> bool:
@@ -60,6 +59,4 @@ def fused(fn):
                           "running it eagerly", RuntimeWarning, stacklevel=2)
             return fn(*args, **kwargs)
 
-    wrapper.eager = fn
-    _REGISTRY.append(wrapper)
     return wrapper

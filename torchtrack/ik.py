@@ -190,7 +190,7 @@ def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prio
     (σ = ``TRANSLATION_HOP`` m per radian of that), all refitted in one batch; a restart replaces a
     fit whose worst joint it improves. Returns the result and whether some fit gained 0.01 px."""
     def worst(x, t, v):
-        return ((cam.project(_joint_jacobian(model, x, idx)[0])[0] - t).norm(dim=-1) * v).amax(1)
+        return ((cam.project(model.joints(x)[:, idx])[0] - t).norm(dim=-1) * v).amax(1)
 
     if not restarts:
         return res, False
@@ -214,14 +214,13 @@ def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prio
     x0 = L.clamp(x0 + sp.to(x0)[:, None] * torch.randn(x0.shape, generator=g, dtype=x0.dtype).to(x0.device) * jm)
 
     r2 = _fit(model, _jacobian_2d(model, cam, idx, t, w), x0, free, mirror, robust, sigma, prior_weight, options, pose_prior)
-    e2 = worst(r2.x, t, v).view(restarts, n)
-    k = e2.argmin(0)
-    better = e2[k, torch.arange(n)] < e[bad]
-    pick = (k * n + torch.arange(n))[better]
+    e2, k = worst(r2.x, t, v).view(restarts, n).min(0)
+    better = e2 < e[bad]
+    pick = (k * n + torch.arange(n, device=k.device))[better]
     rows = bad[better]
     res.x[rows] = r2.x[pick]
     res.cost[rows] = r2.cost[pick]
-    return res, bool((e2[k, torch.arange(n)] < e[bad] - 0.01).any())
+    return res, bool((e2 < e[bad] - 0.01).any())
 
 TRUNK = ("pelvis", "thorax", "head", "l_shoulder", "r_shoulder", "l_hip", "r_hip")
 

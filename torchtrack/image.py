@@ -234,10 +234,10 @@ def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
     mag = torch.sqrt(gx * gx + gy * gy)
     sub = mag[::4, ::4].reshape(-1)
     edge_scale = torch.kthvalue(sub, max(1, int(cfg.edge_quantile * sub.numel()))).values.clamp_min(1e-4)
-    outlier = torch.zeros(H, W, **kw)
-    mb = torch.ones(H, W, **kw)
-    ffw = fbw = None
     if "flow_fw" in maps:
         to_t = lambda a: torch.from_numpy(a).to(**kw)  # noqa: E731
         ffw, fbw, outlier, mb = (to_t(maps[n]) for n in ("flow_fw", "flow_bw", "outlier", "motion_boundary"))
+    else:                                                  # no flow: no outliers, every edge a boundary
+        ffw = fbw = None
+        outlier, mb = torch.zeros(H, W, **kw), torch.ones(H, W, **kw)
     return FrameFeatures(smooth[0, 0], gx, gy, mag, edge_scale, outlier, mb, ffw, fbw, cfg)

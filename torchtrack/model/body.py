@@ -23,9 +23,9 @@ from dataclasses import dataclass
 import pytorch_kinematics as pk
 import torch
 
+from ..fused import fused
 from .kinematics import ParameterLayout, build_layout, load_shape_file, resolve_model
 from .superquadric import SHAPE_PARAMS, grid_faces, omega_grid, shape_jacobian, surface
-from ..fused import fused
 
 JOINTS15 = ("pelvis", "thorax", "head", "l_shoulder", "l_elbow", "l_wrist", "r_shoulder", "r_elbow",
             "r_wrist", "l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle")
@@ -207,7 +207,8 @@ class BodyModel:
             near = (c / self._shape_params(x0)[0, self._pair_other, :3]).norm(dim=-1) < 2.0
             self._pair_node, self._pair_other = self._pair_node[near], self._pair_other[near]
         # the pairs as contiguous node ranges, one per (part, adjacent part): (lo, hi, other, start)
-        self._bury_ranges, rn, ro = [], [], []
+        # (the ranges also span nodes between the pairs: ``_range_pair`` marks the pairs themselves)
+        self._bury_ranges, rn, ro, rp = [], [], [], []
         pn, po = self._pair_node.cpu(), self._pair_other.cpu()
         start = 0
         for p, o in adj:
@@ -218,14 +219,11 @@ class BodyModel:
             self._bury_ranges.append((lo, hi, o, start))
             rn.append(torch.arange(lo, hi))
             ro.append(torch.full((hi - lo,), o))
+            rp.append(torch.zeros(hi - lo, dtype=torch.bool).index_fill_(0, sel - lo, True))
             start += hi - lo
-        self._range_node = (torch.cat(rn) if rn else torch.zeros(0, dtype=torch.long)).to(self.device)
-        self._range_other = (torch.cat(ro) if ro else torch.zeros(0, dtype=torch.long)).to(self.device)
-        # which range entries are (node, part) pairs (the ranges also span nodes between them)
-        pair_key = set(zip(pn.tolist(), po.tolist()))
-        self._range_pair = torch.tensor([(int(n), int(o)) in pair_key for n, o in
-                                         zip(self._range_node.tolist(), self._range_other.tolist())],
-                                        dtype=torch.bool, device=self.device)
+        cat = lambda ts, dt: (torch.cat(ts) if ts else torch.zeros(0, dtype=dt)).to(self.device)  # noqa: E731
+        self._range_node, self._range_other = cat(rn, torch.long), cat(ro, torch.long)
+        self._range_pair = cat(rp, torch.bool)
 
     # ------------------------------------------------------------------ basics
     @property

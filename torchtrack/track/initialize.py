@@ -28,6 +28,7 @@ from ..optim import BodyProblem, LeastSquares, OptimOptions, minimize
 from .hypotheses import prune, uncertain_directions
 from .jumps import depth_flips
 
+
 @dataclass
 class InitConfig:
     click_sigma: float = 3.0        # px, the clicks' error distribution in stages 2–3

@@ -15,63 +15,70 @@ from __future__ import annotations
 
 import torch
 
+from ..ik import fit_joints_3d
+
 LIMBS = [("shoulder", "elbow", "wrist"), ("hip", "knee", "ankle")]
 
 
-def depth_flips(model, camera, x: torch.Tensor, names) -> torch.Tensor:
-    """3D joint sets of x (1, D) with one clicked bone's child reflected in depth: for a bone P→C
-    of length l, the other point on C's viewing ray at distance l from P. Returns (F, J, 3)."""
-    j = model.joints(x)[0]                                          # (J_all, 3) world
-    cam = camera.to(dtype=model.dtype, device=model.device)
-    c = cam.center.to(j)
+def _bones(model, names):
+    """The limb bones (parent joint, child joint, [joints below the child]) whose two joints are
+    in ``names`` and in the model, as index lists into ``model.joint_names``."""
+    jn = model.joint_names
     out = []
     for side in "lr":
         for chain in LIMBS:
             for a, b in zip(chain[:-1], chain[1:]):
                 pa, pb = f"{side}_{a}", f"{side}_{b}"
-                if pa not in names or pb not in names or pa not in model.joint_names or pb not in model.joint_names:
-                    continue
-                ia, ib = model.joint_names.index(pa), model.joint_names.index(pb)
-                P, C = j[ia], j[ib]
-                d = (C - c) / (C - c).norm()
-                # |c + s d − P| = l: s² − 2 s d·(P − c) + |P − c|² − l² = 0; C is one root
-                l2 = ((C - P) ** 2).sum()
-                bq = d @ (P - c)
-                disc = bq * bq - ((P - c) ** 2).sum() + l2
-                if disc <= 0:
-                    continue
-                s_c = (C - c).norm()
-                roots = torch.stack([bq - disc.sqrt(), bq + disc.sqrt()])
-                s_other = roots[torch.argmax((roots - s_c).abs())]
-                C2 = c + s_other * d
-                if (C2 - C).norm() < 0.02:
-                    continue
-                jj = j.clone()
-                jj[ib] = C2
-                # the rest of the chain moves rigidly with the flipped child
-                below = chain[chain.index(b) + 1:]
-                for q in below:
-                    n = f"{side}_{q}"
-                    if n in model.joint_names:
-                        iq = model.joint_names.index(n)
-                        jj[iq] = j[iq] + (C2 - C)
-                out.append(jj)
-    return torch.stack(out) if out else j.new_zeros(0, *j.shape)
+                if pa in names and pb in names and pa in jn and pb in jn:
+                    below = [jn.index(f"{side}_{q}") for q in chain[chain.index(b) + 1:] if f"{side}_{q}" in jn]
+                    out.append((jn.index(pa), jn.index(pb), below))
+    return out
+
+
+def depth_flip_targets(model, camera, x: torch.Tensor, names) -> tuple[torch.Tensor, torch.Tensor]:
+    """3D joint sets of hypotheses x (B, D) with one bone's child reflected in depth, for every
+    limb bone whose joints are in ``names``: for a bone P→C of length l, the other point C' on C's
+    viewing ray at distance l from P; the chain below C moves rigidly with it. Returns targets
+    (B, F, J, 3) and valid (B, F): the reflection exists and moves C by 2 cm or more."""
+    j = model.joints(x)                                             # (B, J, 3) world
+    bones = _bones(model, names)
+    B, J = j.shape[:2]
+    if not bones:
+        return j.new_zeros(B, 0, J, 3), torch.zeros(B, 0, dtype=torch.bool, device=j.device)
+    c = camera.to(dtype=model.dtype, device=model.device).center.to(j)
+    ia = torch.tensor([b[0] for b in bones], device=j.device)
+    ib = torch.tensor([b[1] for b in bones], device=j.device)
+    P, C = j[:, ia], j[:, ib]                                       # (B, F, 3)
+    s_c = (C - c).norm(dim=-1)
+    d = (C - c) / s_c.unsqueeze(-1)
+    # |c + s d − P| = l: s² − 2 s d·(P − c) + |P − c|² − l² = 0; C is one root
+    bq = (d * (P - c)).sum(-1)
+    disc = bq * bq - ((P - c) ** 2).sum(-1) + ((C - P) ** 2).sum(-1)
+    sq = disc.clamp_min(0).sqrt()
+    r0, r1 = bq - sq, bq + sq
+    s_other = torch.where((r0 - s_c).abs() >= (r1 - s_c).abs(), r0, r1)
+    C2 = c + s_other.unsqueeze(-1) * d
+    valid = (disc > 0) & ((C2 - C).norm(dim=-1) >= 0.02)
+    carry = torch.zeros(len(bones), J, dtype=j.dtype, device=j.device)   # the joints below each child
+    for f, (_, _, below) in enumerate(bones):
+        carry[f, below] = 1.0
+    jj = j.unsqueeze(1) + carry[None, :, :, None] * (C2 - C).unsqueeze(2)
+    child = torch.nn.functional.one_hot(ib, J).bool()[None, :, :, None]  # (1, F, J, 1)
+    return torch.where(child, C2.unsqueeze(2), jj), valid
+
+
+def depth_flips(model, camera, x: torch.Tensor, names) -> torch.Tensor:
+    """The valid ``depth_flip_targets`` of one hypothesis x (1, D) or (D,): (F, J, 3)."""
+    t, valid = depth_flip_targets(model, camera, torch.atleast_2d(x)[:1], names)
+    return t[0][valid[0]]
 
 
 def kinematic_jumps(model, camera, x: torch.Tensor, free: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Depth-flipped variants of hypotheses x (n, D): every limb bone of every hypothesis whose
     reflection moves its child by 2 cm or more, fitted by 3D IK over the ``free`` columns from the
     hypothesis. Returns candidates (F, D) and the row of x each came from (F,)."""
-    from ..ik import fit_joints_3d
-    targets, starts, parent = [], [], []
-    for i in range(x.shape[0]):
-        f = depth_flips(model, camera, x[i:i + 1], model.joint_names)
-        if len(f):
-            targets.append(f)
-            starts.append(x[i:i + 1].expand(len(f), -1))
-            parent.append(torch.full((len(f),), i, dtype=torch.long, device=x.device))
-    if not targets:
-        return x.new_zeros(0, x.shape[1]), torch.zeros(0, dtype=torch.long, device=x.device)
-    r = fit_joints_3d(model, torch.cat(targets), x0=torch.cat(starts), free=free, mirror=False)
-    return r.x, torch.cat(parent)
+    t, valid = depth_flip_targets(model, camera, x, model.joint_names)
+    b, f = torch.nonzero(valid, as_tuple=True)
+    if not len(b):
+        return x.new_zeros(0, x.shape[1]), b
+    return fit_joints_3d(model, t[b, f], x0=x[b], free=free, mirror=False).x, b
