@@ -313,24 +313,23 @@ def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight,
     return _fit(model, j2, x0, free, mirror, robust, sigma, prior_weight, options, pose_prior, upright_sigma)
 
 
-def _fit(model, jacobian, x0, free, mirror, robust, sigma, prior_weight, options,
-         pose_prior: float | None = None, upright_sigma: float | None = None) -> OptimResult:
+def rest_prior(model: BodyModel, pose_prior: float | None = None, upright_sigma: float | None = None,
+               prior_weight: float = 1.0, dtype=None, device=None):
+    """The IK fits' prior, ``x (B, D) → (f (B,), ∇f (B, D), diag ∇²f (B, D))``: the layout's soft
+    prior box (weight ``prior_weight``), a weak pull of the root's pitch and roll to upright
+    (σ ``upright_sigma`` rad; default 5 for a body, 0.3 for an arm's torso), and with
+    ``pose_prior`` σ (rad) a pull of the joint angles towards the rest pose and of the proportions
+    x_i to their defaults (σ = 5 %): among poses the clicks cannot tell apart (a limb's depth, a
+    turned body or narrower shoulders) it picks the least extreme."""
     L = model.layout
-    free = free_mask(model, free)
-    ties = mirror_ties(model, free) if mirror else torch.zeros(0, 2, dtype=torch.long)
-    if len(ties):
-        free = free.clone()
-        free[ties[:, 1]] = False
-
-    upright = torch.zeros(L.dim, dtype=x0.dtype, device=x0.device)    # weak: resolves pelvis pitch vs spine
+    kw = dict(dtype=dtype or model.dtype, device=device or model.device)
+    upright = torch.zeros(L.dim, **kw)                                  # weak: resolves pelvis pitch vs spine
     arm = not any(n.endswith("hip_flex") for n in L.names)
     for n in ("root_pitch", "root_roll"):                               # and hips, which joints cannot see
         upright[L.index(n)] = 1.0 / (upright_sigma or (0.3 if arm else 5.0)) ** 2   # an arm's torso: upright
-    centre = torch.zeros(L.dim, dtype=x0.dtype, device=x0.device)
+    centre = torch.zeros(L.dim, **kw)
     if pose_prior:
         upright = upright + L.mask("joint").to(upright) / pose_prior ** 2
-        # with it, a weak pull of the proportions to their defaults (σ = 5 %): the clicks cannot tell
-        # narrower shoulders from a turned body
         xi = L.mask("x_i").to(upright)
         d0 = L.default.to(upright)
         upright = upright + xi / (0.05 * d0.abs().clamp_min(0.02)) ** 2
@@ -341,6 +340,19 @@ def _fit(model, jacobian, x0, free, mirror, robust, sigma, prior_weight, options
         d = x - centre
         return f + 0.5 * (upright * d * d).sum(-1), g + upright * d, h + upright
 
+    return prior
+
+
+def _fit(model, jacobian, x0, free, mirror, robust, sigma, prior_weight, options,
+         pose_prior: float | None = None, upright_sigma: float | None = None) -> OptimResult:
+    L = model.layout
+    free = free_mask(model, free)
+    ties = mirror_ties(model, free) if mirror else torch.zeros(0, 2, dtype=torch.long)
+    if len(ties):
+        free = free.clone()
+        free[ties[:, 1]] = False
+
+    prior = rest_prior(model, pose_prior, upright_sigma, prior_weight, dtype=x0.dtype, device=x0.device)
     prob = LeastSquares(lambda x: jacobian(x)[0], jacobian, robust=robust, sigma=sigma, prior=prior, ties=ties)
     opt = options or OptimOptions(max_iter=100, gtol=1e-10)
     res = minimize(prob, x0, L.lower.to(x0), L.upper.to(x0), L.metric(dtype=x0.dtype, device=x0.device), free, opt)

@@ -141,13 +141,20 @@ class FrameFeatures:
 _CENTRAL = np.array([[-0.5, 0.0, 0.5]], dtype=np.float32)
 
 
-def _flow_gradient_magnitude(flow: np.ndarray) -> np.ndarray:
-    """sqrt(|∇u|² + |∇v|²) of a flow field (H, W, 2) float32 by central differences (borders
-    replicated), (H, W)."""
+def _sum2(a: np.ndarray) -> np.ndarray:
+    """(H, W) sum of the two channels of a (H, W, 2) float32 array (a strided numpy add: cheaper
+    here than cv2.transform, cv2.split or cv2.reduce)."""
+    return a[..., 0] + a[..., 1]
+
+
+def _flow_discontinuity(flow: np.ndarray, flow_scale: float) -> np.ndarray:
+    """1 − exp(−(|∇flow| / flow_scale)²), (H, W), with |∇flow|² = |∇u|² + |∇v|² of a flow field
+    (H, W, 2) float32 by central differences (borders replicated)."""
     dx = cv2.filter2D(flow, -1, _CENTRAL, borderType=cv2.BORDER_REPLICATE)
     dy = cv2.filter2D(flow, -1, _CENTRAL.T, borderType=cv2.BORDER_REPLICATE)
-    (dxu, dxv), (dyu, dyv) = cv2.split(dx), cv2.split(dy)
-    return cv2.magnitude(cv2.magnitude(dxu, dyu), cv2.magnitude(dxv, dyv))
+    k = -1.0 / (flow_scale * flow_scale)
+    e = _sum2(cv2.add(cv2.multiply(dx, dx, scale=k), cv2.multiply(dy, dy, scale=k)))   # −(|∇flow| / s)²
+    return cv2.subtract(1.0, cv2.exp(e))
 
 
 def _motion_boundary(flow: np.ndarray, outlier: np.ndarray, flow_scale: float, sigma: float) -> np.ndarray:
@@ -156,14 +163,13 @@ def _motion_boundary(flow: np.ndarray, outlier: np.ndarray, flow_scale: float, s
     Gaussian of ``sigma`` at half resolution (the map is smooth by construction) and doubled
     (a boundary band a few pixels wide reaches 1 after smoothing)."""
     H, W = outlier.shape
-    gm = _flow_gradient_magnitude(flow) * np.float32(1.0 / flow_scale)
-    raw = np.maximum(1.0 - cv2.exp(-gm * gm), outlier)
+    raw = cv2.max(_flow_discontinuity(flow, flow_scale), outlier)
     half = cv2.resize(raw, ((W + 1) // 2, (H + 1) // 2), interpolation=cv2.INTER_AREA)
     hs = sigma / 2
     km = _kernel(hs)
     half = cv2.GaussianBlur(half, (km, km), hs, borderType=cv2.BORDER_REFLECT_101)
     up = cv2.resize(half, (2 * half.shape[1], 2 * half.shape[0]), interpolation=cv2.INTER_LINEAR)[:H, :W]
-    return np.clip(2.0 * up, 0.0, 1.0)
+    return cv2.min(cv2.multiply(up, 2.0), 1.0)
 
 
 @lru_cache(maxsize=8)
@@ -177,15 +183,12 @@ def _pixel_grid(H: int, W: int) -> np.ndarray:
     return np.stack([gx, gy], -1)
 
 
-_SUM2 = np.ones((1, 2), np.float32)
-
-
 def _inconsistency(a: np.ndarray, b: np.ndarray, threshold: float) -> np.ndarray:
     """Soft outlier map 1 − exp(−(|a(p) + b(p + a(p))| / threshold)²) of flow a against flow b
     (OpenCV operations throughout: each numpy temporary costs more than the arithmetic here)."""
     m = cv2.add(_pixel_grid(*a.shape[:2]), a)
     d = cv2.add(a, cv2.remap(b, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
-    e2 = cv2.transform(cv2.multiply(d, d, scale=-1.0 / (threshold * threshold)), _SUM2)   # −(|d| / thr)²
+    e2 = _sum2(cv2.multiply(d, d, scale=-1.0 / (threshold * threshold)))         # −(|d| / thr)²
     return cv2.subtract(1.0, cv2.exp(e2))
 
 

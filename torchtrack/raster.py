@@ -76,7 +76,7 @@ def _plane_coefficients(tri: torch.Tensor, tz: torch.Tensor) -> torch.Tensor:
 
     λ_i is the edge function of the edge opposite vertex i, from v_{i+1} to v_{i+2}, over the
     doubled signed area."""
-    v1, v2 = tri[:, [1, 2, 0]], tri[:, [2, 0, 1]]                       # (T, 3, 2)
+    v1, v2 = tri.roll(-1, 1), tri.roll(1, 1)                            # (T, 3, 2): vertices i+1, i+2
     d = v2 - v1
     c = d[..., 1] * v1[..., 0] - d[..., 0] * v1[..., 1]                   # (T, 3)
     e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]

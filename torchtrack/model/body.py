@@ -307,14 +307,22 @@ class BodyModel:
 
     __call__ = forward
 
-    @staticmethod
-    def _rigid(poses, local, nloc, slices):
-        """Move part-frame points (B, N, 3) and normals by their part's pose, one matmul per part."""
+    RIGID_GATHER = 50_000     # pools of up to this many nodes in all move in one gather
+
+    def _rigid(self, poses, local, nloc, slices):
+        """Move part-frame points (B, N, 3) and normals by their part's pose: a small pool with
+        every node's rotation gathered (a few operations), a large one with one matmul per part."""
         B = poses.shape[0]
         R = poses[..., :3, :3].transpose(-1, -2)                     # (B, P, 3, 3), row-vector form
         t = poses[..., :3, 3]
-        nodes = local.new_empty(B, local.shape[1], 3)
-        normals = local.new_empty(B, local.shape[1], 3)
+        N = local.shape[1]
+        if B * N <= self.RIGID_GATHER:
+            Rn = R.index_select(1, self.node_part)                   # (B, N, 3, 3)
+            pts = torch.stack([local.expand(B, -1, -1), nloc.expand(B, -1, -1)], 2)   # (B, N, 2, 3)
+            out = pts @ Rn
+            return out[:, :, 0] + t.index_select(1, self.node_part), out[:, :, 1]
+        nodes = local.new_empty(B, N, 3)
+        normals = local.new_empty(B, N, 3)
         for p, (s, e) in enumerate(slices):
             nodes[:, s:e] = torch.baddbmm(t[:, p, None], local[:, s:e].expand(B, -1, -1), R[:, p])
             normals[:, s:e] = nloc[:, s:e].expand(B, -1, -1) @ R[:, p]

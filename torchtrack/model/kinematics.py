@@ -135,8 +135,11 @@ class ParameterLayout:
 
     def mask(self, *groups_or_kinds: str) -> torch.Tensor:
         """(D,) bool mask of the parameters in any of the given groups or kinds."""
-        want = set(groups_or_kinds)
-        return torch.tensor([g in want or k in want for g, k in zip(self.groups, self.kinds)])
+        key = tuple(sorted(set(groups_or_kinds)))
+        cache = self.__dict__.setdefault("_mask_cache", {})
+        if key not in cache:
+            cache[key] = torch.tensor([g in key or k in key for g, k in zip(self.groups, self.kinds)])
+        return cache[key].clone()
 
     def metric(self, dtype=torch.float64, device=None) -> torch.Tensor:
         """(D,) diagonal of W = diag(1/scale²)."""
@@ -145,9 +148,14 @@ class ParameterLayout:
     def prior_box(self, x: torch.Tensor, weight: float = 1.0, groups=("x_i", "x_d")):
         """Soft box on the prior intervals: ``½ w Σ ((x − hi)₊² + (lo − x)₊²) / scale²`` over the
         given groups. Returns f (B,), its gradient (B, D) and its Hessian's diagonal (B, D)."""
-        kw = dict(dtype=x.dtype, device=x.device)
-        lo, hi, sc = self.prior_lower.to(**kw), self.prior_upper.to(**kw), self.scale.to(**kw)
-        w = weight * self.mask(*groups).to(**kw) / sc**2
+        key = (x.dtype, str(x.device), tuple(groups))
+        cache = self.__dict__.setdefault("_box_cache", {})
+        if key not in cache:                      # the bounds and weights, on x's device and dtype
+            kw = dict(dtype=x.dtype, device=x.device)
+            cache[key] = (self.prior_lower.to(**kw), self.prior_upper.to(**kw),
+                          self.mask(*groups).to(**kw) / self.scale.to(**kw) ** 2)
+        lo, hi, w = cache[key]
+        w = weight * w
         over, under = x > hi, x < lo
         d = torch.where(over, x - hi, torch.where(under, x - lo, torch.zeros_like(x)))
         return 0.5 * (w * d * d).sum(-1), w * d, w * (over | under)
