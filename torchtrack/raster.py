@@ -43,9 +43,12 @@ class Raster:
 
 def _bboxes(tri, tz, width, height, near):
     """Clipped integer pixel boxes of triangles tri: (T, 3, 2); returns x0, y0, w, count (T,)."""
-    keep = (tz > near).all(1) & torch.isfinite(tri).all(2).all(1)
-    lo = tri.amin(1).ceil()
-    hi = tri.amax(1).floor()
+    # (elementwise over the three vertices: cheaper than reductions over a dimension of 3)
+    z0, z1, z2 = tz.unbind(1)
+    keep = (torch.minimum(torch.minimum(z0, z1), z2) > near) & torch.isfinite(tri.sum((1, 2)))
+    a, b, c = tri.unbind(1)
+    lo = torch.minimum(torch.minimum(a, b), c).ceil()
+    hi = torch.maximum(torch.maximum(a, b), c).floor()
     keep &= (hi[:, 0] >= 0) & (lo[:, 0] <= width - 1) & (hi[:, 1] >= 0) & (lo[:, 1] <= height - 1)
     lo = torch.where(keep.unsqueeze(-1), lo, torch.zeros_like(lo))
     hi = torch.where(keep.unsqueeze(-1), hi, torch.full_like(hi, -1))
@@ -91,15 +94,15 @@ def _plane_coefficients(tri: torch.Tensor, tz: torch.Tensor) -> torch.Tensor:
 
 def _fragments(ids, coef, x0, y0, w, count):
     """Pixels covered by triangles ``ids``: (fid, px, py, λ0, λ1, 1/z) for the covered ones."""
-    n = count[ids]
+    n = count.index_select(0, ids)
     fid = torch.repeat_interleave(ids, n)
     off = torch.cumsum(n, 0) - n
     k = (torch.arange(int(n.sum()), device=ids.device) - torch.repeat_interleave(off, n)).int()
-    ww = w[fid]
+    ww = w.index_select(0, fid)
     dy = torch.div(k, ww, rounding_mode="floor")
-    px = x0[fid] + (k - dy * ww)
-    py = y0[fid] + dy
-    c = coef[fid]                                              # (M, 9)
+    px = x0.index_select(0, fid) + (k - dy * ww)
+    py = y0.index_select(0, fid) + dy
+    c = coef.index_select(0, fid)                             # (M, 9)
     qx, qy = px.to(c.dtype), py.to(c.dtype)
     l0 = c[:, 0] * qx + c[:, 1] * qy + c[:, 2]
     l1 = c[:, 3] * qx + c[:, 4] * qy + c[:, 5]
@@ -234,12 +237,12 @@ def zbuffer_keys(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, fac
     flat = torch.nonzero(face_mask.view(-1)).squeeze(1)                  # b · F + f, only the faces drawn
     tb = torch.div(flat, F_, rounding_mode="floor")
     tf = flat - tb * F_
-    vi = (faces.to(dev)[tf] + (tb * V).unsqueeze(1)).view(-1)              # (3T,) rows of the pool's vertices
+    vi = (faces.to(dev).index_select(0, tf) + (tb * V).unsqueeze(1)).view(-1)              # (3T,) rows of the pool's vertices
     uvz = torch.cat([uv, depth.unsqueeze(-1)], -1).view(-1, 3).index_select(0, vi).view(-1, 3, 3)
     x0, y0, w, h, count, coef = _triangle_setup(uvz, width, height, near)
     key = torch.full((B * height * width,), EMPTY_KEY, dtype=torch.int32, device=dev)
     # the triangle's key without depth, and its box's first pixel in the flat key buffer
-    lab = face_label.to(dev)[tf].int()
+    lab = face_label.to(dev).index_select(0, tf).int()
     base = (tb * height + y0) * width + x0
     side = torch.maximum(w, h)
     done = count == 0
@@ -260,8 +263,8 @@ def zbuffer_keys(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, fac
         ids, chunks = _chunks(cnt, max_fragments)
         for s0, e0 in chunks:
             fid, px, py, _, _, iz = _fragments(ids[s0:e0], coef, x0, y0, w, cnt)
-            pix = (tb[fid] * height + py) * width + px
-            key.scatter_reduce_(0, pix.long(), _depth_key(iz, lab[fid]), "amin")
+            pix = (tb.index_select(0, fid) * height + py) * width + px
+            key.scatter_reduce_(0, pix.long(), _depth_key(iz, lab.index_select(0, fid)), "amin")
     return key.view(B, height, width)
 
 

@@ -161,6 +161,13 @@ class BodyModel:
         self.node_eo = torch.cat(eo)                    # (N, 2)
         self.node_part = torch.cat(part_of)             # (N,)
         self.part_slices = slices
+        # the nodes laid out part by part, each part padded to the largest (padding repeats node 0):
+        # per-part products of small pools run as one batched matmul (image_jacobian)
+        lmax = max(e - s for s, e in slices)
+        self._pad_len = lmax
+        self._pad_index = torch.cat([torch.cat([torch.arange(s, e), torch.zeros(lmax - (e - s), dtype=torch.long)])
+                                     for s, e in slices]).to(self.device)
+        self._unpad_index = torch.cat([torch.arange(e - s) + i * lmax for i, (s, e) in enumerate(slices)]).to(self.device)
         half = torch.pi / 2
         pole_eo = torch.tensor([[-half, 0.0], [half, 0.0]], dtype=dtype, device=self.device)
         self._vert_eo = torch.cat([self.node_eo, pole_eo.repeat(len(self.part_names), 1)])
@@ -466,8 +473,14 @@ class BodyModel:
             k = S.shape[-1]
             Jk = J if k == J.shape[-1] and bool((kpos == torch.arange(k, device=kpos.device)).all()) \
                 else uv.new_empty(B, N, 2, k)
-            for p, (s, e) in enumerate(self.part_slices):
-                Jk[:, s:e] = torch.bmm(M[:, s:e].reshape(B, -1, 6), S[:, p]).view(B, e - s, 2, k)
+            P = len(self.part_slices)
+            if B * N <= self.RIGID_GATHER:                            # one matmul over (hypothesis, part)
+                Mp = M.index_select(1, self._pad_index).view(B * P, self._pad_len * 2, 6)
+                Jp = torch.bmm(Mp, S.reshape(B * P, 6, k)).view(B, P * self._pad_len, 2, k)
+                torch.index_select(Jp, 1, self._unpad_index, out=Jk)
+            else:
+                for p, (s, e) in enumerate(self.part_slices):
+                    Jk[:, s:e] = torch.bmm(M[:, s:e].reshape(B, -1, 6), S[:, p]).view(B, e - s, 2, k)
             if Jk is not J:
                 J[..., kpos] = Jk
         shape_pos = pos[self._shape_cols.cpu()]                      # (P, 9)
