@@ -25,7 +25,8 @@ adduction across the body) the widening is noted beside the value.
 
 Default proportions (metres) follow D. A. Winter, *Biomechanics and Motor Control of Human
 Movement*, 4th ed., Wiley, 2009, Table 4.1 (segment lengths as fractions of stature H, after
-Drillis & Contini), for H = 1.75 m; prior intervals are ±15 % (hard bounds ±45 %).
+Drillis & Contini), for H = 1.75 m; prior intervals are ±25 % (hard bounds ±45 %): the motion-capture subjects
+retargeted to this skeleton come out at 0.77–1.2 of these defaults (clavicles, upper arms, neck).
 -->
 <robot name="arm_left">
   <link name="world"/>

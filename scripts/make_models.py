@@ -24,7 +24,8 @@ adduction across the body) the widening is noted beside the value.
 
 Default proportions (metres) follow D. A. Winter, *Biomechanics and Motor Control of Human
 Movement*, 4th ed., Wiley, 2009, Table 4.1 (segment lengths as fractions of stature H, after
-Drillis & Contini), for H = 1.75 m; prior intervals are ±15 % (hard bounds ±45 %).
+Drillis & Contini), for H = 1.75 m; prior intervals are ±25 % (hard bounds ±45 %): the motion-capture subjects
+retargeted to this skeleton come out at 0.77–1.2 of these defaults (clavicles, upper arms, neck).
 """
 from __future__ import annotations
 
@@ -231,7 +232,7 @@ def shape_file(u: URDF, parts: dict, joints: dict, doc: str) -> dict:
         for pre in ("", "l_", "r_"):
             full = pre + name
             if f'name="{full}"' in "".join(u.joints):
-                lo, hi = (-0.03, 0.05) if default == 0 else (0.85 * default, 1.15 * default)
+                lo, hi = (-0.03, 0.05) if default == 0 else (0.75 * default, 1.25 * default)
                 props[full] = {"default": round(default, 5), "prior": [round(lo, 5), round(hi, 5)],
                                "note": note}
     out_parts = {}

@@ -240,3 +240,44 @@ def test_headings_compare_modulo_a_full_turn():
     can = L.canonical(torch.stack([b, b + 0 * b, a]))
     assert torch.allclose(can[0], a) and bool(((can >= L.lower) & (can <= L.upper)).all())
     assert torch.equal(_parents(a[None], torch.stack([c, b]), L), b[None])   # nearest modulo 2π
+
+
+def test_initialisation_recovers_proportions_unlike_the_default(tmp_path):
+    """A body proportioned like the motion-capture subjects retargeted to our skeleton (upper arms
+    and clavicles ~0.8 of the model's defaults, thighs 0.89, shins 1.07), standing with its limbs
+    near the image plane: the clicks (±2 px) recover its proportions (limb lengths up to the overall
+    scale), not the defaults'. (A limb bent towards the camera is the monocular ambiguity between
+    a joint angle and a bone length, which the initialisation settles towards straighter limbs.)"""
+    from torchtrack.data.sequence import Sequence, load_init
+    from torchtrack.data.synth import Renderer
+    from torchtrack.image import compute_features
+    cam = Camera.default(640, 480)
+    r = Renderer("human", cam, seed=3)
+    L = r.model.layout
+    x = L.vector({"root_tz": 4.0, "root_yaw": 15 * D, "l_shoulder_abd": 35 * D, "r_shoulder_abd": 25 * D,
+                  "l_elbow_flex": 10 * D, "r_elbow_flex": 12 * D, "l_knee_flex": 8 * D, "l_hip_abd": 10 * D,
+                  "r_hip_abd": 8 * D})
+    ratios = {"clavicle_width": 0.8, "upper_arm_length": 0.82, "forearm_length": 0.94, "thigh_length": 0.89,
+              "shin_length": 1.07}
+    for side in "lr":
+        for n, f in ratios.items():
+            x[L.index(f"{side}_{n}")] *= f
+    x[L.index("neck_length")] *= 0.84
+    r.write_sequence(tmp_path, x[None])
+    ini = json.loads((tmp_path / "init.json").read_text())
+    g = np.random.default_rng(0)
+    ini["joints2d"] = {k: [v[0] + float(g.uniform(-2, 2)), v[1] + float(g.uniform(-2, 2))]
+                       for k, v in ini["joints2d"].items()}
+    (tmp_path / "init.json").write_text(json.dumps(ini))
+    seq = Sequence(tmp_path)
+    m = BodyModel("human")
+    pool, _ = initialize_from_clicks(m, seq.camera, compute_features(seq.frame(0)),
+                                     load_init(tmp_path / "init.json", m.joint_names, seq.camera), k=7)
+    uv, _ = seq.camera.project(m.joints(pool[:1]))
+    assert np.linalg.norm(uv[0].double().numpy() - seq.gt().joints2d[0], axis=-1).mean() < 3.0
+    # a monocular view fixes proportions, not size (a larger body further away looks the same): the
+    # limb lengths are compared after the estimate's overall scale, their median ratio to the truth
+    names = [f"l_{n}" for n in ("upper_arm_length", "forearm_length", "thigh_length", "shin_length")] + ["spine_length"]
+    ratio = np.array([float(pool[0, L.index(n)]) / float(x[L.index(n)]) for n in names])
+    scaled = ratio / np.median(ratio)
+    assert np.abs(scaled - 1).max() < 0.05, dict(zip(names, scaled.round(3)))

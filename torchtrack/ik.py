@@ -130,7 +130,8 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
                   x0: torch.Tensor | None = None, free=("x_a",), mirror: bool = True, weights=None,
                   robust: str = "gaussian", sigma: float = 2.0, prior_weight: float = 1.0,
                   options: OptimOptions | None = None, pose_prior: float | None = None,
-                  headings: int = 4, all_starts: bool = False, restarts: int = 16) -> OptimResult:
+                  headings: int = 4, all_starts: bool = False, restarts: int = 16,
+                  proportion_prior: float | None = None) -> OptimResult:
     """Fit x so that the model's joints project onto 2D targets (pixels) through ``camera``.
 
     Arguments as ``fit_joints_3d``, with ``target`` (B, J, 2) or (J, 2) pixels and sigma in
@@ -138,7 +139,9 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
     Without ``x0`` the fit starts from the default pose placed by the clicks, facing ``headings``
     directions, and keeps the best (``all_starts``: returns all of them, heading-major,
     (headings·B, D)). ``pose_prior`` σ (radians): a weak pull of the joint angles towards the
-    rest pose, which picks the natural one among poses the clicks cannot tell apart.
+    rest pose, which picks the natural one among poses the clicks cannot tell apart; with it the
+    proportions x_i are pulled to their defaults with relative σ ``proportion_prior`` (default
+    ``PROPORTION_SIGMA``).
     ``restarts``: fits from scratch whose worst joint is off by more than 0.05 px are retried from
     random perturbations of their joint angles, root rotation and root position (basin hopping,
     ``_hop``), up to ``HOP_ROUNDS`` rounds with ``restarts``, 2 ×, 3 ×, ... that many, until a
@@ -157,14 +160,15 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
         return _jacobian_2d(model, cam, idx, tgt.repeat(reps, 1, 1), wts)
 
     if yaw_starts == 1:
-        return _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight, options, pose_prior)
+        return _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight, options, pose_prior,
+                       proportion_prior=proportion_prior)
     # the body may face the camera or not: start from four headings, keep the best fit
     L = model.layout
     xs = x0.repeat(yaw_starts, 1)
     for k in range(yaw_starts):
         xs[k * B:(k + 1) * B, L.index("root_yaw")] = k * 2 * math.pi / yaw_starts
     res = _staged(model, idx, lambda w, reps=1: make(w, reps * yaw_starts), wv.repeat(yaw_starts, 1, 1), xs, free,
-                  mirror, robust, sigma, prior_weight, options, pose_prior)
+                  mirror, robust, sigma, prior_weight, options, pose_prior, proportion_prior=proportion_prior)
     if all_starts:
         return res
     best = res.cost.view(yaw_starts, B).argmin(0) * B + torch.arange(B, device=res.cost.device)
@@ -172,7 +176,7 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
                       res.lam[best], res.free)
     for rnd in range(HOP_ROUNDS):                    # rounds of basin hopping, more restarts each round,
         res, gained = _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prior_weight,
-                           options, pose_prior, restarts * (rnd + 1), seed=rnd)
+                           options, pose_prior, restarts * (rnd + 1), seed=rnd, proportion_prior=proportion_prior)
         if not gained:                               # until a round helps no fit (noisy clicks: at once)
             break
     return res
@@ -183,7 +187,8 @@ HOP_ROUNDS = 4
 
 
 def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prior_weight, options, pose_prior,
-         restarts: int, tol: float = 0.05, spread: float = 0.35, seed: int = 0) -> OptimResult:
+         restarts: int, tol: float = 0.05, spread: float = 0.35, seed: int = 0,
+         proportion_prior: float | None = None) -> OptimResult:
     """Basin hopping for the 2D fits that stop in a local minimum (a joint off by more than
     ``tol`` px): ``restarts`` random perturbations of their joint angles and the root's rotation
     (σ = ``spread`` rad for half of them, 2.5 × that for the others) and of the root's position
@@ -213,7 +218,8 @@ def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prio
     sp = torch.where(torch.arange(restarts * n, device=x0.device) < (restarts // 2) * n, spread, 2.5 * spread)
     x0 = L.clamp(x0 + sp.to(x0)[:, None] * torch.randn(x0.shape, generator=g, dtype=x0.dtype).to(x0.device) * jm)
 
-    r2 = _fit(model, _jacobian_2d(model, cam, idx, t, w), x0, free, mirror, robust, sigma, prior_weight, options, pose_prior)
+    r2 = _fit(model, _jacobian_2d(model, cam, idx, t, w), x0, free, mirror, robust, sigma, prior_weight, options, pose_prior,
+              proportion_prior=proportion_prior)
     e2, k = worst(r2.x, t, v).view(restarts, n).min(0)
     better = e2 < e[bad]
     pick = (k * n + torch.arange(n, device=k.device))[better]
@@ -265,7 +271,8 @@ LIMB_STARTS = {"shoulder": [(0.0, 0.2), (2.6, 0.0), (0.0, 2.6), (1.4, 0.0)],   #
 
 
 def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight, options,
-            pose_prior: float | None = None, upright_sigma: float | None = None) -> OptimResult:
+            pose_prior: float | None = None, upright_sigma: float | None = None,
+            proportion_prior: float | None = None) -> OptimResult:
     """Three stages: (1) the root and spine on the trunk joints, so the limbs do not twist to make
     up for a wrongly turned body; (2) the limbs, from several starting configurations of each
     shoulder and hip (batched), since a 3-DOF Euler joint started hanging down cannot always reach
@@ -279,7 +286,8 @@ def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight,
     stage1 = free & (L.mask("root") | torch.tensor([n.startswith(("spine_", "neck_")) for n in L.names]))
     if stage1.any() and (trunk > 0).sum() >= 3:
         j1 = make(wv * trunk[None, :, None])
-        x0 = _fit(model, j1, x0, stage1, mirror, robust, sigma, prior_weight, options, pose_prior, upright_sigma).x
+        x0 = _fit(model, j1, x0, stage1, mirror, robust, sigma, prior_weight, options, pose_prior, upright_sigma,
+                  proportion_prior).x
     limbs = [(side, joint, part) for side in "lr" for joint, part in (("shoulder", ("elbow", "wrist")),
                                                                        ("hip", ("knee", "ankle")))
              if f"{side}_{joint}_flex" in L._index and free[L.index(f"{side}_{joint}_flex")]
@@ -297,7 +305,7 @@ def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight,
         jS = make(wv.repeat(S, 1, 1), S)
         limbs_only = free & ~stage1 if stage1.any() else free               # the trunk stays as stage 1 put it
         xs = _fit(model, jS, starts, limbs_only, mirror, robust, sigma, prior_weight, options, pose_prior,
-                  upright_sigma).x.view(S, B, -1)
+                  upright_sigma, proportion_prior).x.view(S, B, -1)
         r = jS(xs.reshape(S * B, -1))[0].view(S, B, len(idx), -1).pow(2).sum(-1)   # (S, B, J) residual²
         best = r.sum(-1).argmin(0)                                          # (B,)
         x0 = xs[best, torch.arange(B)].clone()
@@ -310,16 +318,20 @@ def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight,
             k = r[:, :, js].sum(-1).argmin(0)                              # this limb's best start
             x0[:, cols] = xs[k, torch.arange(B)][:, cols]
     j2 = make(wv)
-    return _fit(model, j2, x0, free, mirror, robust, sigma, prior_weight, options, pose_prior, upright_sigma)
+    return _fit(model, j2, x0, free, mirror, robust, sigma, prior_weight, options, pose_prior, upright_sigma,
+                proportion_prior)
+
+
+PROPORTION_SIGMA = 0.05    # relative σ of the proportions' pull to their defaults, with a pose prior
 
 
 def rest_prior(model: BodyModel, pose_prior: float | None = None, upright_sigma: float | None = None,
-               prior_weight: float = 1.0, dtype=None, device=None):
+               prior_weight: float = 1.0, dtype=None, device=None, proportion_sigma: float | None = None):
     """The IK fits' prior, ``x (B, D) → (f (B,), ∇f (B, D), diag ∇²f (B, D))``: the layout's soft
     prior box (weight ``prior_weight``), a weak pull of the root's pitch and roll to upright
     (σ ``upright_sigma`` rad; default 5 for a body, 0.3 for an arm's torso), and with
     ``pose_prior`` σ (rad) a pull of the joint angles towards the rest pose and of the proportions
-    x_i to their defaults (σ = 5 %): among poses the clicks cannot tell apart (a limb's depth, a
+    x_i to their defaults (relative σ ``proportion_sigma``, default ``PROPORTION_SIGMA``): among poses the clicks cannot tell apart (a limb's depth, a
     turned body or narrower shoulders) it picks the least extreme."""
     L = model.layout
     kw = dict(dtype=dtype or model.dtype, device=device or model.device)
@@ -332,7 +344,8 @@ def rest_prior(model: BodyModel, pose_prior: float | None = None, upright_sigma:
         upright = upright + L.mask("joint").to(upright) / pose_prior ** 2
         xi = L.mask("x_i").to(upright)
         d0 = L.default.to(upright)
-        upright = upright + xi / (0.05 * d0.abs().clamp_min(0.02)) ** 2
+        ps = PROPORTION_SIGMA if proportion_sigma is None else proportion_sigma
+        upright = upright + xi / (ps * d0.abs().clamp_min(0.02)) ** 2
         centre = centre + xi * d0
 
     def prior(x):
@@ -344,7 +357,8 @@ def rest_prior(model: BodyModel, pose_prior: float | None = None, upright_sigma:
 
 
 def _fit(model, jacobian, x0, free, mirror, robust, sigma, prior_weight, options,
-         pose_prior: float | None = None, upright_sigma: float | None = None) -> OptimResult:
+         pose_prior: float | None = None, upright_sigma: float | None = None,
+         proportion_prior: float | None = None) -> OptimResult:
     L = model.layout
     free = free_mask(model, free)
     ties = mirror_ties(model, free) if mirror else torch.zeros(0, 2, dtype=torch.long)
@@ -352,7 +366,8 @@ def _fit(model, jacobian, x0, free, mirror, robust, sigma, prior_weight, options
         free = free.clone()
         free[ties[:, 1]] = False
 
-    prior = rest_prior(model, pose_prior, upright_sigma, prior_weight, dtype=x0.dtype, device=x0.device)
+    prior = rest_prior(model, pose_prior, upright_sigma, prior_weight, dtype=x0.dtype, device=x0.device,
+                       proportion_sigma=proportion_prior)
     prob = LeastSquares(lambda x: jacobian(x)[0], jacobian, robust=robust, sigma=sigma, prior=prior, ties=ties)
     opt = options or OptimOptions(max_iter=100, gtol=1e-10)
     res = minimize(prob, x0, L.lower.to(x0), L.upper.to(x0), L.metric(dtype=x0.dtype, device=x0.device), free, opt)

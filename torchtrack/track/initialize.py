@@ -35,7 +35,8 @@ class InitConfig:
     stage_iterations: int = 6
     flip_tolerance: float = 6.0     # px: a flip whose refit reprojects worse is implausible
     fit_shape: bool = True          # stages 2–3
-    pose_prior: float = 1.0         # rad: stage 1's pull of the joint angles towards the rest pose
+    pose_prior: float = 0.3         # rad: stage 1's pull of the joint angles towards the rest pose
+    proportion_prior: float = 0.2   # relative σ of stage 1's pull of the proportions x_i to the defaults
 
 
 class SumProblem:
@@ -100,7 +101,7 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
     # stage 1: pose and proportions from the clicks, from four headings (all kept: the clicks
     # rarely tell them apart, the image will)
     s1 = fit_joints_2d(model, cam, target, names, free=("x_a", "x_i"), mirror=True, all_starts=True,
-                       pose_prior=cfg.pose_prior)
+                       pose_prior=cfg.pose_prior, proportion_prior=cfg.proportion_prior)
     r1 = (cam.project(model.joints(s1.x)[:, idx])[0] - target).norm(dim=-1).mean(1)
     best1 = int(torch.argmin(r1))
     x1 = s1.x[best1:best1 + 1]
@@ -110,7 +111,7 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
     if len(flips):
         f3 = fit_joints_3d(model, flips, x0=x1.expand(len(flips), -1), free=("x_a",), mirror=False)
         f2 = fit_joints_2d(model, cam, target.expand(len(flips), -1, -1), names, x0=f3.x, free=("x_a",),
-                           pose_prior=cfg.pose_prior)
+                           pose_prior=cfg.pose_prior, proportion_prior=cfg.proportion_prior)
         cands.append(f2.x)
     X = torch.cat(cands)
     reproj = (cam.project(model.joints(X)[:, idx])[0] - target).norm(dim=-1).mean(1)
