@@ -35,8 +35,18 @@ class InitConfig:
     stage_iterations: int = 6
     flip_tolerance: float = 6.0     # px: a flip whose refit reprojects worse is implausible
     fit_shape: bool = True          # stages 2–3
-    pose_prior: float = 0.3         # rad: stage 1's pull of the joint angles towards the rest pose
-    proportion_prior: float = 0.2   # relative σ of stage 1's pull of the proportions x_i to the defaults
+    # stage 1's pull of the joint angles towards the rest pose (σ, rad) and of the proportions x_i to
+    # the defaults (relative σ); None: 0.3 rad and 20 % for a body, whose 15 clicks with left and right
+    # mirrored fix its proportions (up to scale), 1 rad and 5 % for an arm, whose three clicks cannot
+    pose_prior: float | None = None
+    proportion_prior: float | None = None
+
+    def priors(self, model) -> tuple[float, float]:
+        """(pose_prior, proportion_prior) for ``model``."""
+        arm = not any(n.endswith("hip_flex") for n in model.layout.names)
+        pp = self.pose_prior if self.pose_prior is not None else (1.0 if arm else 0.3)
+        ps = self.proportion_prior if self.proportion_prior is not None else (0.05 if arm else 0.2)
+        return pp, ps
 
 
 class SumProblem:
@@ -94,6 +104,7 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
         results (reprojection errors, number of flips kept).
     """
     cfg = config or InitConfig()
+    pose_prior, proportion_prior = cfg.priors(model)
     L = model.layout
     names, target = click_targets(model, init, camera)
     idx = _joint_index(model, names)
@@ -101,7 +112,7 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
     # stage 1: pose and proportions from the clicks, from four headings (all kept: the clicks
     # rarely tell them apart, the image will)
     s1 = fit_joints_2d(model, cam, target, names, free=("x_a", "x_i"), mirror=True, all_starts=True,
-                       pose_prior=cfg.pose_prior, proportion_prior=cfg.proportion_prior)
+                       pose_prior=pose_prior, proportion_prior=proportion_prior)
     r1 = (cam.project(model.joints(s1.x)[:, idx])[0] - target).norm(dim=-1).mean(1)
     best1 = int(torch.argmin(r1))
     x1 = s1.x[best1:best1 + 1]
@@ -111,7 +122,7 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
     if len(flips):
         f3 = fit_joints_3d(model, flips, x0=x1.expand(len(flips), -1), free=("x_a",), mirror=False)
         f2 = fit_joints_2d(model, cam, target.expand(len(flips), -1, -1), names, x0=f3.x, free=("x_a",),
-                           pose_prior=cfg.pose_prior, proportion_prior=cfg.proportion_prior)
+                           pose_prior=pose_prior, proportion_prior=proportion_prior)
         cands.append(f2.x)
     X = torch.cat(cands)
     reproj = (cam.project(model.joints(X)[:, idx])[0] - target).norm(dim=-1).mean(1)
