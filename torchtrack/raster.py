@@ -208,7 +208,8 @@ def _tile_keys(coef, x0, y0, w, h, lab, base, sel, dx, dy, fx, fy, off):
     return k, pix
 
 
-TILES = (2, 4, 8)   # triangles whose pixel box fits an s × s tile are drawn by broadcasting over it
+TILES = (2, 3, 4, 5, 6, 8)   # triangles whose pixel box fits an s × s tile (the smallest that does) are
+                             # drawn by broadcasting over it: one size per side, few pixels tested in vain
 TILE_MIN_TRIANGLES = 40_000
 
 
@@ -219,7 +220,7 @@ def zbuffer_keys(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, fac
     pool of meshes sharing faces; ``EMPTY_KEY`` where nothing is drawn. (B, H, W) int32 (depths
     up to 3.3 km).
 
-    In a large pool, triangles whose pixel box fits a 2 × 2, 4 × 4 or 8 × 8 tile (nearly all at
+    In a large pool, triangles whose pixel box fits an s × s tile, s in ``TILES`` (nearly all at
     the quarter resolution visibility uses) are drawn by testing the tile's pixels in one
     broadcast, with no per-fragment bookkeeping; the others, and all of a small pool's, by
     enumerating their boxes, as ``rasterize`` does.
