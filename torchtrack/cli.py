@@ -288,6 +288,10 @@ def _positive(v, name):
     return f
 
 
+COMPILE_HELP = ("torch.compile the cost's elementwise kernels (a warm compile costs seconds, a cold one a minute; "
+                "then the cost runs 1.5-2x faster on large pools); same as TORCHTRACK_COMPILE=1")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="torchtrack", description="Robust multiple-hypothesis 3D human tracking")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -373,7 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--overlay", help="write the best hypothesis over each frame to this video (.mp4 or .avi)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--compile", action="store_true", help="torch.compile the cost's elementwise kernels (a warm compile costs seconds, a cold one a minute; then the cost runs 1.5-2x faster on large pools); same as TORCHTRACK_COMPILE=1")
+    p.add_argument("--compile", action="store_true", help=COMPILE_HELP)
     p.set_defaults(func=cmd_track)
 
     p = sub.add_parser("evaluate", help="errors of a result.json against SEQ/gt.json")
@@ -418,7 +422,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="human | arm (the arm each sequence's init.json clicks) | arm_left | PATH; k is the paper's")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true")
-    p.add_argument("--compile", action="store_true", help="torch.compile the cost's elementwise kernels (a warm compile costs seconds, a cold one a minute; then the cost runs 1.5-2x faster on large pools); same as TORCHTRACK_COMPILE=1")
+    p.add_argument("--compile", action="store_true", help=COMPILE_HELP)
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("experiment", help="the paper's §6 experiments: render, track, evaluate")

@@ -188,7 +188,7 @@ HOP_ROUNDS = 4
 
 def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prior_weight, options, pose_prior,
          restarts: int, tol: float = 0.05, spread: float = 0.35, seed: int = 0,
-         proportion_prior: float | None = None) -> OptimResult:
+         proportion_prior: float | None = None) -> tuple[OptimResult, bool]:
     """Basin hopping for the 2D fits that stop in a local minimum (a joint off by more than
     ``tol`` px): ``restarts`` random perturbations of their joint angles and the root's rotation
     (σ = ``spread`` rad for half of them, 2.5 × that for the others) and of the root's position
@@ -326,17 +326,18 @@ PROPORTION_SIGMA = 0.05    # relative σ of the proportions' pull to their defau
 
 
 def rest_prior(model: BodyModel, pose_prior: float | None = None, upright_sigma: float | None = None,
-               prior_weight: float = 1.0, dtype=None, device=None, proportion_sigma: float | None = None):
+               prior_weight: float = 1.0, dtype=None, device=None, proportion_prior: float | None = None):
     """The IK fits' prior, ``x (B, D) → (f (B,), ∇f (B, D), diag ∇²f (B, D))``: the layout's soft
     prior box (weight ``prior_weight``), a weak pull of the root's pitch and roll to upright
     (σ ``upright_sigma`` rad; default 5 for a body, 0.3 for an arm's torso), and with
     ``pose_prior`` σ (rad) a pull of the joint angles towards the rest pose and of the proportions
-    x_i to their defaults (relative σ ``proportion_sigma``, default ``PROPORTION_SIGMA``): among poses the clicks cannot tell apart (a limb's depth, a
-    turned body or narrower shoulders) it picks the least extreme."""
+    x_i to their defaults (relative σ ``proportion_prior``, default ``PROPORTION_SIGMA``): among
+    poses the clicks cannot tell apart (a limb's depth, a turned body or narrower shoulders) it
+    picks the least extreme."""
     L = model.layout
     kw = dict(dtype=dtype or model.dtype, device=device or model.device)
     upright = torch.zeros(L.dim, **kw)                                  # weak: resolves pelvis pitch vs spine
-    arm = not any(n.endswith("hip_flex") for n in L.names)
+    arm = model.is_arm
     for n in ("root_pitch", "root_roll"):                               # and hips, which joints cannot see
         upright[L.index(n)] = 1.0 / (upright_sigma or (0.3 if arm else 5.0)) ** 2   # an arm's torso: upright
     centre = torch.zeros(L.dim, **kw)
@@ -344,7 +345,7 @@ def rest_prior(model: BodyModel, pose_prior: float | None = None, upright_sigma:
         upright = upright + L.mask("joint").to(upright) / pose_prior ** 2
         xi = L.mask("x_i").to(upright)
         d0 = L.default.to(upright)
-        ps = PROPORTION_SIGMA if proportion_sigma is None else proportion_sigma
+        ps = PROPORTION_SIGMA if proportion_prior is None else proportion_prior
         upright = upright + xi / (ps * d0.abs().clamp_min(0.02)) ** 2
         centre = centre + xi * d0
 
@@ -367,7 +368,7 @@ def _fit(model, jacobian, x0, free, mirror, robust, sigma, prior_weight, options
         free[ties[:, 1]] = False
 
     prior = rest_prior(model, pose_prior, upright_sigma, prior_weight, dtype=x0.dtype, device=x0.device,
-                       proportion_sigma=proportion_prior)
+                       proportion_prior=proportion_prior)
     prob = LeastSquares(lambda x: jacobian(x)[0], jacobian, robust=robust, sigma=sigma, prior=prior, ties=ties)
     opt = options or OptimOptions(max_iter=100, gtol=1e-10)
     res = minimize(prob, x0, L.lower.to(x0), L.upper.to(x0), L.metric(dtype=x0.dtype, device=x0.device), free, opt)

@@ -195,8 +195,7 @@ def _inconsistency(a: np.ndarray, b: np.ndarray, threshold: float) -> np.ndarray
 def flow_maps(image: np.ndarray, prev: np.ndarray | None = None, config: FeatureConfig | None = None) -> dict:
     """The OpenCV half of ``compute_features`` (no torch): the grey image and, with ``prev``, the
     forward and backward DIS flow (H, W, 2), the outlier map and the motion-boundary map (H, W),
-    as numpy arrays. It holds no torch thread, so a worker thread can run it for the next frame
-    while the tracker works on this one."""
+    as numpy arrays."""
     cfg = config or FeatureConfig()
     grey = to_grey(image)
     H, W = grey.shape
@@ -219,13 +218,10 @@ def flow_maps(image: np.ndarray, prev: np.ndarray | None = None, config: Feature
 
 
 def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
-                     config: FeatureConfig | None = None, maps: dict | None = None) -> FrameFeatures:
-    """Descriptors of ``image`` (BGR or grey uint8 (H, W[, 3])), with flow from ``prev`` if given.
-    ``maps``: ``flow_maps(image, prev, config)`` if already computed (then image and prev are not
-    read)."""
+                     config: FeatureConfig | None = None) -> FrameFeatures:
+    """Descriptors of ``image`` (BGR or grey uint8 (H, W[, 3])), with flow from ``prev`` if given."""
     cfg = config or FeatureConfig()
-    if maps is None:
-        maps = flow_maps(image, prev, cfg)
+    maps = flow_maps(image, prev, cfg)
     grey = maps["grey"]
     H, W = grey.shape
     kw = dict(device=cfg.device, dtype=cfg.dtype)

@@ -241,6 +241,11 @@ class BodyModel:
     def n_parts(self) -> int:
         return len(self.part_names)
 
+    @property
+    def is_arm(self) -> bool:
+        """A limb on its own (no hips): its clicks pin down neither the trunk nor the proportions."""
+        return not any(n.endswith("hip_flex") for n in self.layout.names)
+
     def _check(self, x: torch.Tensor) -> torch.Tensor:
         if x.ndim == 1:
             x = x.unsqueeze(0)
@@ -308,7 +313,7 @@ class BodyModel:
         T = self.frames(x)
         poses = T[self._part_frame].transpose(0, 1)                 # (B, P, 4, 4)
         local, nloc = self._local_surface(x, self.node_eo, self.node_part, cache)
-        nodes, normals = self._rigid(poses, local, nloc, self.part_slices)
+        nodes, normals = self._rigid(poses, local, nloc)
         joints = T[self._joint_frame, :, :3, 3].transpose(0, 1)
         return BodyState(poses, nodes, normals, joints, T, local)
 
@@ -316,7 +321,7 @@ class BodyModel:
 
     RIGID_GATHER = 50_000     # pools of up to this many nodes in all move in one gather
 
-    def _rigid(self, poses, local, nloc, slices):
+    def _rigid(self, poses, local, nloc):
         """Move part-frame points (B, N, 3) and normals by their part's pose: a small pool with
         every node's rotation gathered (a few operations), a large one with one matmul per part."""
         B = poses.shape[0]
@@ -330,7 +335,7 @@ class BodyModel:
             return out[:, :, 0] + t.index_select(1, self.node_part), out[:, :, 1]
         nodes = local.new_empty(B, N, 3)
         normals = local.new_empty(B, N, 3)
-        for p, (s, e) in enumerate(slices):
+        for p, (s, e) in enumerate(self.part_slices):
             nodes[:, s:e] = torch.baddbmm(t[:, p, None], local[:, s:e].expand(B, -1, -1), R[:, p])
             normals[:, s:e] = nloc[:, s:e].expand(B, -1, -1) @ R[:, p]
         return nodes, normals

@@ -43,9 +43,8 @@ class InitConfig:
 
     def priors(self, model) -> tuple[float, float]:
         """(pose_prior, proportion_prior) for ``model``."""
-        arm = not any(n.endswith("hip_flex") for n in model.layout.names)
-        pp = self.pose_prior if self.pose_prior is not None else (1.0 if arm else 0.3)
-        ps = self.proportion_prior if self.proportion_prior is not None else (0.05 if arm else 0.2)
+        pp = self.pose_prior if self.pose_prior is not None else (1.0 if model.is_arm else 0.3)
+        ps = self.proportion_prior if self.proportion_prior is not None else (0.05 if model.is_arm else 0.2)
         return pp, ps
 
 
