@@ -21,8 +21,7 @@ from torchtrack.cost import Objective
 from torchtrack.data.sequence import Sequence
 from torchtrack.image import compute_features
 from torchtrack.optim import BodyProblem, OptimOptions, minimize
-from torchtrack.track.hypotheses import MHTConfig, MultipleHypothesisTracker
-from torchtrack.track.run import _parents
+from torchtrack.track.hypotheses import MHTConfig, MultipleHypothesisTracker, carry
 
 
 def track_from(seq, x0, velocity, T):
@@ -31,19 +30,18 @@ def track_from(seq, x0, velocity, T):
     cam = seq.camera
     gt = seq.gt()
     tr = MultipleHypothesisTracker(m, cam, MHTConfig(velocity=velocity))
-    pool, prev_pool, prev, last, vel, errs = x0, None, None, None, None, []
+    pool, prev_pool, prev, vel, errs = x0, None, None, None, []
     for t, img in enumerate(seq.frames(0, T)):
         f = compute_features(img, prev)
+        start = pool
         if velocity and vel is not None:
             pool = L.clamp(pool + velocity * vel)
         r = tr.step(pool, f, prev_pool)
         best = r.x[r.best]
-        vel = None if last is None else best - last
-        last = best
         uv, _ = cam.project(m.joints(best[None]))
         errs.append(float(np.linalg.norm(uv[0].double().numpy() - gt.joints2d[t], axis=-1).mean()))
-        pool, prev = r.next_pool, img
-        prev_pool = _parents(pool, r.x)
+        pool, prev_pool, vel = carry(L, r, start)
+        prev = img
     return errs
 
 

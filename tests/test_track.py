@@ -105,6 +105,39 @@ def test_tracker_with_jumps_runs_within_bounds(body_seq):
     assert torch.isfinite(b.next_cost).all() and len(b.next_pool) == 3
 
 
+def test_carry_follows_each_lineage(body_seq):
+    """The next pool's rows know the optimum they came from: a sample is that optimum plus a step
+    along one of its sampled directions, its flow-term pose is that optimum, and its velocity
+    is that hypothesis's own motion over the frame (not the estimate's)."""
+    from torchtrack.data.sequence import Sequence
+    from torchtrack.image import compute_features
+    from torchtrack.track import MHTConfig, MultipleHypothesisTracker
+    from torchtrack.track.hypotheses import carry
+    seq = Sequence(body_seq)
+    m = BodyModel("human")
+    L = m.layout
+    poses = json.loads((body_seq / "poses.json").read_text())
+    x0 = L.vector(batch=1, dtype=m.dtype)
+    xa = L.mask("x_a")
+    x0[:, xa] = torch.tensor(poses["poses"][1], dtype=m.dtype)[xa]
+    g = torch.Generator().manual_seed(0)
+    start = L.clamp(x0 + 0.05 * torch.randn(4, L.dim, generator=g, dtype=m.dtype) * xa)    # 4 distinct starts
+    tr = MultipleHypothesisTracker(m, seq.camera, MHTConfig(hypotheses=4, directions=2, iterations=2, velocity=0))
+    r = tr.step(start.clone(), compute_features(seq.frame(1), seq.frame(0)))
+    pool, prev, vel = carry(L, r, start)
+    parent = r.extra["parent"]
+    assert len(pool) == len(prev) == len(vel) == len(parent) == 4
+    assert torch.equal(prev, r.x[parent])
+    own = L.difference(r.x, start)                                   # each hypothesis's motion
+    assert torch.allclose(vel, own[parent])
+    if len(set(parent.tolist())) > 1:                                # lineages keep their own motions
+        assert not torch.allclose(vel, own[r.best].expand_as(vel))
+    step = L.difference(pool, r.x[parent])                           # zero (an optimum) or one σ-step
+    length = (step ** 2 * tr.metric).sum(-1).sqrt()
+    assert bool((length <= tr.cfg.max_sigma * tr.cfg.factor + 1e-4).all())
+    assert bool(((pool >= L.lower - 1e-6) & (pool <= L.upper + 1e-6)).all())
+
+
 @pytest.fixture(scope="module")
 def body_seq(tmp_path_factory):
     from torchtrack.data.experiments import make_sequence

@@ -14,8 +14,9 @@ Per frame, for the pool of k hypotheses (all tensors (k, ...), no Python loop ov
    of one already kept, so the pool does not fill with near-duplicates.
 
 The frame's estimate is the best optimised hypothesis. Beyond the paper (which has no motion
-model), the pool is moved by a damped constant-velocity prediction of the estimate before it is
-optimised (``velocity``; 0 turns it off). Paper defaults: arm k = 3 from the
+model), the pool is moved by a damped constant-velocity prediction before it is optimised
+(``velocity``; 0 turns it off): each hypothesis by the motion of the one it was drawn from
+(``carry``). Paper defaults: arm k = 3 from the
 smallest direction (ns = 1, pf = 1); body k = 7 from the last 3 directions with 2 hypotheses
 each (ns = 3, pf = 1).
 """
@@ -111,6 +112,22 @@ def prune(x: torch.Tensor, cost: torch.Tensor, k: int, metric: torch.Tensor, min
     return order[keep]
 
 
+def carry(layout, result: FrameResult, start: torch.Tensor):
+    """What the next frame takes from this frame's ``result`` (of a pool that started the frame at
+    ``start`` (k, D), before the velocity prediction).
+
+    Returns the next pool (k', D), headings in [−π, π); each row's previous pose (k', D), whose
+    image points the flow term moves on (the optimum the row was drawn from; a kinematic jump's
+    own pose); and each row's velocity (k', D): the motion over this frame of the hypothesis it
+    was drawn from (its optimum minus its start, headings modulo 2π), so that every lineage is
+    predicted by its own motion, not by the estimate's, which jumps when the estimate changes
+    lineage."""
+    parent = result.extra["parent"]
+    prev = result.extra.get("prev", result.x[parent])
+    velocity = layout.difference(result.x, start)[parent]
+    return layout.canonical(result.next_pool), prev, velocity
+
+
 class MultipleHypothesisTracker:
     """Track a body through frames with the algorithm of Fig. 4.
 
@@ -154,10 +171,12 @@ class MultipleHypothesisTracker:
         sig = x.new_zeros(x.shape[0], max(ns, 0))
         if not cfg.sample:                                               # the single-hypothesis tracker
             return FrameResult(x, cost, sig, best, x[best:best + 1].clone(), cost[[best]],
-                               {"evaluations": obj.evaluations, "next_score": acc[[best]]})
+                               {"evaluations": obj.evaluations, "next_score": acc[[best]],
+                                "parent": torch.tensor([best], device=x.device)})
         if ns == 0:                                                      # no sampling: the optima go on
             return FrameResult(x, cost, sig, best, x.clone(), cost.clone(),
-                               {"evaluations": obj.evaluations, "next_score": acc.clone()})
+                               {"evaluations": obj.evaluations, "next_score": acc.clone(),
+                                "parent": torch.arange(x.shape[0], device=x.device)})
         n_nodes = m.n_nodes
         lam, V = uncertain_directions(res.H * n_nodes, self.wf, ns)        # Hessian of the total cost
         sig = lam.clamp_min(1e-12).rsqrt().clamp(max=cfg.max_sigma)      # (k, ns)
@@ -169,6 +188,7 @@ class MultipleHypothesisTracker:
         samples = torch.cat([x, samples.reshape(-1, x.shape[1])])          # the optima first
         own = torch.arange(x.shape[0], device=x.device)
         parent = torch.cat([own, own.repeat_interleave(steps.shape[1] * steps.shape[2])])    # of each sample row
+        n_regular = samples.shape[0]
         if cfg.jumps:                                                    # kinematic jumps (beyond the paper)
             top = torch.argsort(acc)[:cfg.jumps]
             jx, jp = kinematic_jumps(m, self.camera, x[top], self.free)
@@ -176,6 +196,10 @@ class MultipleHypothesisTracker:
         samples = torch.maximum(torch.minimum(samples, self.upper), self.lower)
         scores = obj.edge_cost(samples)
         keep = prune(samples, scores, cfg.hypotheses, self.metric, cfg.min_separation, m.layout.periodic)
+        # the pose whose image points the flow term moves on to the next frame: a sample's optimum,
+        # but a jump's own pose (its nodes lie elsewhere on the limb than its parent's)
+        prev = torch.where((keep >= n_regular).unsqueeze(-1), samples[keep], x[parent[keep]])
         return FrameResult(x, cost, sig, best, samples[keep], scores[keep],
                            {"samples": samples.shape[0], "evaluations": obj.evaluations,
-                            "next_score": acc[parent[keep]]})
+                            "next_score": acc[parent[keep]], "prev": prev,
+                            "parent": parent[keep]})

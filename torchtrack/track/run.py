@@ -25,7 +25,7 @@ from ..errors import InputError, read_json
 from ..image import FeatureConfig, compute_features
 from ..model import BodyModel
 from ..progress import Progress
-from .hypotheses import MHTConfig, MultipleHypothesisTracker
+from .hypotheses import MHTConfig, MultipleHypothesisTracker, carry
 from .initialize import initialize_from_clicks
 from .particles import CovarianceScaledTracker, CSSConfig, ParticleTracker, PFConfig
 
@@ -177,6 +177,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                 prev_pool = None
                 if particle:
                     tracker.start(pool)
+            start = pool
             if velocity is not None and cfg.velocity:
                 pool = m.layout.clamp(pool + cfg.velocity * velocity)         # constant-velocity prediction
             if particle:
@@ -186,7 +187,13 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
             pool_score = r.extra.get("next_score")
             out["evaluations_per_frame"].append(int(r.extra.get("evaluations", 0)))
             best = r.x[r.best]
-            velocity = None if last is None else m.layout.difference(best, last)   # headings modulo 2π
+            lineage = "parent" in r.extra and not particle       # mht, single: per-hypothesis motion
+            if lineage:
+                pool, prev_pool, velocity = carry(m.layout, r, start)
+            else:                                                # css: the estimate's motion
+                velocity = None if last is None else m.layout.difference(best, last)   # headings modulo 2π
+                pool = m.layout.canonical(r.next_pool)
+                prev_pool = _parents(pool, r.x, m.layout)
             last = best
             j = m.joints(best[None])[0]
             jc = camd.to_camera(j)
@@ -198,8 +205,6 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
             out["hypotheses"].append({"cost": r.cost.double().numpy().round(6).tolist(),
                                       "sigmas": r.sigmas.double().numpy().round(5).tolist(),
                                       "x": r.x.double().numpy().round(5).tolist()})
-            pool = m.layout.canonical(r.next_pool)
-            prev_pool = _parents(pool, r.x, m.layout)
             prev_img = img
             out["time_per_frame"].append(round(time.perf_counter() - t0, 4))
             if overlay:
