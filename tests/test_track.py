@@ -105,6 +105,23 @@ def test_tracker_with_jumps_runs_within_bounds(body_seq):
     assert torch.isfinite(b.next_cost).all() and len(b.next_pool) == 3
 
 
+def test_flow_refinement_reaches_dis(body_seq):
+    """``flow_refinement`` sets DIS's variational refinement: 0 leaves the medium preset's patch
+    flow unsmoothed (a different field), None keeps the preset's own (the same field as before)."""
+    from torchtrack.data.sequence import Sequence
+    from torchtrack.image import FeatureConfig, flow_maps
+    seq = Sequence(body_seq)
+    a, b = seq.frame(0), seq.frame(1)
+    own = flow_maps(b, a, FeatureConfig(flow_preset="medium"))["flow_fw"]
+    again = flow_maps(b, a, FeatureConfig(flow_preset="medium", flow_refinement=None))["flow_fw"]
+    raw = flow_maps(b, a, FeatureConfig(flow_preset="medium", flow_refinement=0))["flow_fw"]
+    assert np.array_equal(own, again)
+    assert np.abs(raw - own).max() > 0.1
+    # the refinement smooths: the unrefined field is rougher (larger mean flow gradient)
+    rough = lambda f: float(np.abs(np.diff(f, axis=1)).mean() + np.abs(np.diff(f, axis=0)).mean())
+    assert rough(raw) > rough(own)
+
+
 def test_carry_follows_each_lineage(body_seq):
     """The next pool's rows know the optimum they came from: a sample is that optimum plus a step
     along one of its sampled directions, its flow-term pose is that optimum, and its velocity
@@ -180,6 +197,7 @@ def test_track_and_evaluate_cli(body_seq, tmp_path):
     assert len(res["parameters"]["values"]) == T and len(res["parameters"]["names"]) == len(res["parameters"]["values"][0])
     assert len(res["hypotheses"]) == T and len(res["hypotheses"][1]["cost"]) == 7
     assert res["settings"]["method"] == "mht" and len(res["time_per_frame"]) == T
+    assert (res["settings"]["flow_preset"], res["settings"]["flow_refinement"]) == ("medium", 0)   # a body's flow
     assert ov.is_file() and ov.stat().st_size > 1000
     r = subprocess.run([sys.executable, "-m", "torchtrack", "evaluate", str(out), str(body_seq / "gt.json"),
                         "--plot", str(tmp_path / "err.png")], capture_output=True, text=True)

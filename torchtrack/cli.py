@@ -211,7 +211,7 @@ def cmd_track(args) -> int:
                          iterations=args.iterations, progress=not args.quiet, velocity=args.velocity,
                          particles=args.particles, layers=args.layers, survival=args.survival,
                          diffusion=args.diffusion, samples=args.samples, css_scale=args.css_scale,
-                         flow_preset=args.flow_preset, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps,
+                         flow_preset=args.flow_preset, flow_refinement=args.flow_refinement, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps,
                          pf_start=args.pf_start)
     write_result(res, args.out)
     t = res["time_per_frame"]
@@ -358,8 +358,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="particles start as copies of the initial pool's best hypothesis, or of all its members")
     p.add_argument("--samples", type=int, default=3, help="css: samples per hypothesis")
     p.add_argument("--css-scale", type=float, default=4.0, help="css: covariance inflation (std factor)")
-    p.add_argument("--flow-preset", default="ultrafast", choices=["ultrafast", "fast", "medium"],
-                   help="OpenCV DIS optical-flow preset")
+    p.add_argument("--flow-preset", default=None, choices=["ultrafast", "fast", "medium"],
+                   help="OpenCV DIS optical-flow preset (default: medium for a body, ultrafast for an arm)")
+    p.add_argument("--flow-refinement", type=int, default=None,
+                   help="DIS variational refinement iterations (default: 0 with the body's default preset, "
+                        "else the preset's own)")
     p.add_argument("--dynamics", type=float, default=0.0,
                    help="sigma (metric units) of a prior around each predicted pose (0: none, the paper)")
     p.add_argument("--jumps", type=int, default=0,

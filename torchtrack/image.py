@@ -30,6 +30,8 @@ class FeatureConfig:
     Attributes:
         sigma: Gaussian smoothing of the grey image before Sobel (pixels).
         flow_preset: DIS preset, ``ultrafast``, ``fast`` or ``medium``.
+        flow_refinement: DIS variational refinement iterations (None: the preset's; 0 turns off
+            the smoothing that rounds off a thin fast limb's motion).
         fb_threshold: forward-backward inconsistency (pixels) at which a flow vector is an
             outlier with weight 1 − e⁻¹ ≈ 0.63 (the outlier map is 1 − exp(−(err/threshold)²)).
         mb_flow_scale: flow gradient (pixels of flow per pixel) at which the flow-discontinuity
@@ -42,6 +44,7 @@ class FeatureConfig:
 
     sigma: float = 1.5
     flow_preset: str = "ultrafast"
+    flow_refinement: int | None = None
     fb_threshold: float = 1.0
     mb_flow_scale: float = 0.3
     mb_sigma: float = 3.0
@@ -173,8 +176,11 @@ def _motion_boundary(flow: np.ndarray, outlier: np.ndarray, flow_scale: float, s
 
 
 @lru_cache(maxsize=8)
-def _dis(preset: str):
-    return cv2.DISOpticalFlow_create(DIS_PRESETS[preset])
+def _dis(preset: str, refinement: int | None = None):
+    dis = cv2.DISOpticalFlow_create(DIS_PRESETS[preset])
+    if refinement is not None:
+        dis.setVariationalRefinementIterations(int(refinement))
+    return dis
 
 
 @lru_cache(maxsize=4)
@@ -206,7 +212,7 @@ def flow_maps(image: np.ndarray, prev: np.ndarray | None = None, config: Feature
             raise ValueError(f"previous frame is {pg.shape[1]}x{pg.shape[0]}, this one {W}x{H}")
         if cfg.flow_preset not in DIS_PRESETS:
             raise ValueError(f"unknown DIS preset '{cfg.flow_preset}' (known: {', '.join(DIS_PRESETS)})")
-        dis = _dis(cfg.flow_preset)
+        dis = _dis(cfg.flow_preset, cfg.flow_refinement)
         fw = dis.calc(pg, grey, None)                                             # at prev pixels
         bw = dis.calc(grey, pg, None)                                             # at this frame's pixels
         out_cur = _inconsistency(bw, fw, cfg.fb_threshold)

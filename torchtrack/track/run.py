@@ -32,6 +32,12 @@ from .particles import CovarianceScaledTracker, CSSConfig, ParticleTracker, PFCo
 METHODS = ("mht", "single", "css", "condensation", "apf")
 PAPER_DEFAULTS = {"arm": dict(hypotheses=3, directions=1, factor=1), "human": dict(hypotheses=7, directions=3, factor=1)}
 
+# the DIS flow each model kind tracks with (preset, variational refinement iterations; None: the
+# preset's own). Measured over 16 body sequences from motion capture: ``medium`` without
+# refinement 13.5 -> 10.4 px mean 2D error against ``ultrafast`` (the refinement smooths away a
+# fast hand's motion); on four arm sequences it was worse (25.0 -> 29.9 px) and slower.
+FLOW_DEFAULTS = {"arm": ("ultrafast", None), "human": ("medium", 0)}
+
 
 def paper_defaults(name: str) -> dict:
     """The paper's k, ns, pf for a model name (arm models: the arm's; else the body's)."""
@@ -69,7 +75,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    progress: bool = True, cost: CostConfig | None = None, velocity: float = 0.8,
                    particles: int | None = None, layers: int = 5, survival: float = 0.5, diffusion: float = 0.5,
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
-                   flow_preset: str = "ultrafast", dynamics: float = 0.0, memory: float = 0.0, jumps: int = 0,
+                   flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float = 0.0, memory: float = 0.0, jumps: int = 0,
                    pf_start: str = "best") -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
@@ -78,7 +84,10 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``apf`` (``particles`` per layer, default 200; ``layers``, ``survival`` α, ``diffusion`` σ_0
     in metric units; no velocity prediction: the diffusion is their motion model).
     ``init_cache``: a dict shared between calls on the same sequence, so that every method starts
-    from the same initialisation (``torchtrack compare``)."""
+    from the same initialisation (``torchtrack compare``).
+    ``flow_preset`` / ``flow_refinement``: the DIS optical flow (``FLOW_DEFAULTS`` per model kind
+    when the preset is not given: a body ``medium`` without variational refinement, an arm
+    ``ultrafast``; a preset given alone keeps its own refinement)."""
     if method not in METHODS:
         raise InputError(f"unknown method '{method}' (known: {', '.join(METHODS)})", None, "--method")
     checks = [("--particles", particles is None or particles >= 1, particles), ("--layers", layers >= 1, layers),
@@ -86,7 +95,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--samples", samples >= 1, samples), ("--css-scale", css_scale > 0, css_scale),
               ("--dynamics", dynamics >= 0, dynamics), ("--memory", 0 <= memory < 1, memory),
               ("--iterations", iterations >= 1, iterations), ("--jumps", jumps >= 0, jumps),
-              ("--flow-preset", flow_preset in ("ultrafast", "fast", "medium"), flow_preset),
+              ("--flow-preset", flow_preset in (None, "ultrafast", "fast", "medium"), flow_preset),
+              ("--flow-refinement", flow_refinement is None or flow_refinement >= 0, flow_refinement),
               ("--pf-start", pf_start in ("best", "pool"), pf_start)]
     for opt, ok, v in checks:
         if not ok or (isinstance(v, float) and v != v):
@@ -114,6 +124,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         raise InputError(f"the clicks are on frame {ini.frame} but tracking starts at frame {rng.start}",
                          init_path, "frame")
     d = paper_defaults(name)
+    if flow_preset is None:
+        flow_preset, default_refinement = FLOW_DEFAULTS["arm" if name.startswith("arm") else "human"]
+        flow_refinement = default_refinement if flow_refinement is None else flow_refinement
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
                     dynamics=dynamics, memory=memory, jumps=jumps)
@@ -135,13 +148,13 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         tracker = ParticleTracker(m, cam, method, pcfg, cost, free=free, generator=gen)
     else:
         tracker = MultipleHypothesisTracker(m, cam, cfg, cost, free=free)
-    fcfg = FeatureConfig(flow_preset=flow_preset)
+    fcfg = FeatureConfig(flow_preset=flow_preset, flow_refinement=flow_refinement)
     out = {"model": m.name, "joints": m.joint_names, "frames": [], "joints3d": [], "joints2d": [],
            "parameters": {"names": m.layout.names, "values": []}, "hypotheses": [], "time_per_frame": [],
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
                         "factor": cfg.factor, "iterations": cfg.iterations, "velocity": cfg.velocity, "seed": seed,
                         "frames": [rng.start, rng.stop], "robust": (cost or CostConfig()).robust,
-                        "flow_preset": flow_preset, "dynamics": dynamics, "memory": memory, "jumps": jumps}}
+                        "flow_preset": flow_preset, "flow_refinement": flow_refinement, "dynamics": dynamics, "memory": memory, "jumps": jumps}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
     if particle:
