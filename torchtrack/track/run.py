@@ -33,8 +33,8 @@ METHODS = ("mht", "single", "css", "condensation", "apf")
 PAPER_DEFAULTS = {"arm": dict(hypotheses=3, directions=1, factor=1), "human": dict(hypotheses=7, directions=3, factor=1)}
 
 # the DIS flow each model kind tracks with (preset, variational refinement iterations; None: the
-# preset's own). Measured over 16 body sequences from motion capture: ``medium`` without
-# refinement 13.5 -> 10.4 px mean 2D error against ``ultrafast`` (the refinement smooths away a
+# preset's own). Measured over 15 body sequences from motion capture: ``medium`` without
+# refinement 13.0 -> 9.1 px mean 2D error against ``ultrafast`` (the refinement smooths away a
 # fast hand's motion); on four arm sequences it was worse (25.0 -> 29.9 px) and slower.
 FLOW_DEFAULTS = {"arm": ("ultrafast", None), "human": ("medium", 0)}
 
