@@ -19,9 +19,12 @@ import torchtrack.data.experiments as E
 from torchtrack import BodyModel
 from torchtrack.cost import Objective
 from torchtrack.data.sequence import Sequence
-from torchtrack.image import compute_features
+from torchtrack.image import FeatureConfig, compute_features
 from torchtrack.optim import BodyProblem, OptimOptions, minimize
 from torchtrack.track.hypotheses import MHTConfig, MultipleHypothesisTracker, carry
+from torchtrack.track.run import FLOW_DEFAULTS
+
+FLOW = FeatureConfig(flow_preset=FLOW_DEFAULTS["human"][0], flow_refinement=FLOW_DEFAULTS["human"][1])   # as track
 
 
 def track_from(seq, x0, velocity, T):
@@ -32,7 +35,7 @@ def track_from(seq, x0, velocity, T):
     tr = MultipleHypothesisTracker(m, cam, MHTConfig(velocity=velocity))
     pool, prev_pool, prev, vel, errs = x0, None, None, None, []
     for t, img in enumerate(seq.frames(0, T)):
-        f = compute_features(img, prev)
+        f = compute_features(img, prev, FLOW)
         start = pool
         if velocity and vel is not None:
             pool = L.clamp(pool + velocity * vel)
@@ -62,7 +65,7 @@ def main():
         poses = torch.tensor(json.loads((seq.path / "poses.json").read_text())["poses"], dtype=torch.float32)
         T = min(args.frames, len(poses))
         res = {"frames": T}
-        for v in (0.8, 0.0):
+        for v in (1.0, 0.0):
             e = track_from(seq, poses[:1].clone(), v, T)
             res[f"from_truth_velocity_{v}"] = {"mean_px": round(float(np.mean(e)), 2), "max_px": round(max(e), 2)}
         m = BodyModel("human")
@@ -70,7 +73,7 @@ def main():
         frames = list(seq.frames(0, T))
         drift = {}
         for t in range(5, T, 5):
-            f = compute_features(frames[t], frames[t - 1])
+            f = compute_features(frames[t], frames[t - 1], FLOW)
             obj = Objective(m, seq.camera, f, x_prev=poses[t - 1:t])
             r = minimize(BodyProblem(obj), poses[t:t + 1], L.lower.float(), L.upper.float(),
                          L.metric(dtype=torch.float32), L.mask("x_a"), OptimOptions(max_iter=10))

@@ -374,8 +374,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--directions", type=int, help="ns (paper: 3 body, 1 arm)")
     p.add_argument("--factor", type=int, help="pf (paper: 1)")
     p.add_argument("--iterations", type=int, default=6, help="optimiser iterations per frame")
-    p.add_argument("--velocity", type=float, default=0.8,
-                   help="damped constant-velocity prediction (0: none, as in the paper)")
+    p.add_argument("--velocity", type=float, default=1.0,
+                   help="constant-velocity prediction of each hypothesis by its lineage's last motion, times this (0: none, as in the paper)")
     p.add_argument("--frames", help="A:B, frames to track (default all)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--overlay", help="write the best hypothesis over each frame to this video (.mp4 or .avi)")

@@ -14,7 +14,7 @@ Per frame, for the pool of k hypotheses (all tensors (k, ...), no Python loop ov
    of one already kept, so the pool does not fill with near-duplicates.
 
 The frame's estimate is the best optimised hypothesis. Beyond the paper (which has no motion
-model), the pool is moved by a damped constant-velocity prediction before it is optimised
+model), the pool is moved by a constant-velocity prediction before it is optimised
 (``velocity``; 0 turns it off): each hypothesis by the motion of the one it was drawn from
 (``carry``). Paper defaults: arm k = 3 from the
 smallest direction (ns = 1, pf = 1); body k = 7 from the last 3 directions with 2 hypotheses
@@ -43,7 +43,7 @@ class MHTConfig:
     max_sigma: float = 3.0       # cap on σ_j (metric units: 3 ≈ 0.3 rad, 15 cm of root)
     min_separation: float = 0.5  # metric distance below which two samples are duplicates
     sample: bool = True          # False: the single-hypothesis tracker (optimiser only)
-    velocity: float = 0.8        # damped constant-velocity prediction of the pool (0: none, as the paper)
+    velocity: float = 1.0        # constant-velocity prediction of each lineage (< 1 damps it; 0: none, as the paper)
     dynamics: float = 0.0        # σ (metric units) of a Gaussian prior around each hypothesis' predicted
                                  # pose while it is optimised (0: none, as the paper)
     memory: float = 0.0          # λ: the estimate is the hypothesis of least λ-discounted cost along

@@ -72,7 +72,7 @@ def parse_frames(spec: str | None, n: int) -> range:
 def track_sequence(seq_path, model: str = "human", method: str = "mht", hypotheses: int | None = None,
                    directions: int | None = None, factor: int | None = None, frames: str | None = None,
                    seed: int = 0, video=None, camera=None, init=None, overlay=None, iterations: int = 6,
-                   progress: bool = True, cost: CostConfig | None = None, velocity: float = 0.8,
+                   progress: bool = True, cost: CostConfig | None = None, velocity: float = 1.0,
                    particles: int | None = None, layers: int = 5, survival: float = 0.5, diffusion: float = 0.5,
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
                    flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float = 0.0, memory: float = 0.0, jumps: int = 0,
