@@ -1,0 +1,105 @@
+#!/usr/bin/env python
+"""Track a set of sequences made from the motion-capture clips and print per-sequence and mean
+errors as JSON: how session 5 judged tracking changes (README, "Tracking").
+
+    python scripts/track_set.py --out DIR [--set ten|heldout|arms|all] [--frames 40]
+                                [--set-kw velocity=1.0 --set-kw flow_preset='"medium"' ...]
+
+Makes (once, under DIR/seq) the sequences of the chosen set with `torchtrack synth` (clips from
+../shared/data/mocap, or MOCAP=path) or `make_sequence` (the §6 experiments), tracks each with
+`track_sequence` (mht unless ``--set-kw method='"single"'``; keyword values are Python literals),
+scores it with `evaluate`, and prints one JSON object: per sequence MPJPE (mm), 2D error (px),
+the share of frames under 5 px and frames/s, and the means over the body sequences and over the arm
+sequences. The sets: ``ten`` (the comparison's four, the two §6 experiments, Bandai punch,
+raise-both-hands and bow, FAIR jumping), ``heldout`` (Bandai kick, walk-turn-left and
+wave-right-hand, CMU jumping jacks, martial 04 and 16_15), ``arms`` (the arm experiment with seeds
+1-3), ``all``.
+"""
+import argparse
+import ast
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+MOCAP = Path(os.environ.get("MOCAP", Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"))
+SYNTH = {   # name: (clip under MOCAP, azimuth, extra synth options)
+    "walk_07_03": ("cmu/daz_friendly/07_03.bvh", 60, []),
+    "dance_05_15": ("cmu/daz_friendly/05_15.bvh", 30, []),
+    "jump_13_32": ("cmu/daz_friendly/13_32.bvh", 90, []),
+    "wave_fair": ("fair_animated_drawings/wave_hello.bvh", 20, ["--start", "200"]),
+    "punch": ("bandai_namco/dataset-1_punch_normal_001.bvh", 30, []),
+    "raise": ("bandai_namco/dataset-2_raise-up-both-hands_normal_001.bvh", 45, []),
+    "bow": ("bandai_namco/dataset-1_bow_normal_001.bvh", 70, []),
+    "fjump": ("fair_animated_drawings/jumping.bvh", 20, []),
+    "kick": ("bandai_namco/dataset-1_kick_normal_001.bvh", 50, []),
+    "turn": ("bandai_namco/dataset-2_walk-turn-left_normal_001.bvh", 10, []),
+    "bwave": ("bandai_namco/dataset-2_wave-right-hand_normal_001.bvh", 35, []),
+    "jjacks": ("cmu/3dsmax_friendly/jumping_jacks.bvh", 15, []),
+    "martial": ("cmu/daz_friendly_aclstm/martial_04.bvh", 40, []),
+    "c1615": ("cmu/daz_friendly/16_15.bvh", 75, []),
+}
+EXPERIMENTS = {"body6": ("body", 0), "arm6": ("arm", 0), "arm_s1": ("arm", 1), "arm_s2": ("arm", 2), "arm_s3": ("arm", 3)}
+SETS = {"ten": ["walk_07_03", "dance_05_15", "jump_13_32", "wave_fair", "body6", "arm6", "punch", "raise", "bow", "fjump"],
+        "heldout": ["kick", "turn", "bwave", "jjacks", "martial", "c1615"],
+        "arms": ["arm6", "arm_s1", "arm_s2", "arm_s3"]}
+SETS["all"] = list(dict.fromkeys(SETS["ten"] + SETS["heldout"] + SETS["arms"]))
+
+
+def make(name: str, out: Path, frames: int) -> Path:
+    seq = out / name
+    if (seq / "gt.json").is_file():
+        return seq
+    if name in EXPERIMENTS:
+        from torchtrack.data.experiments import make_sequence
+        which, seed = EXPERIMENTS[name]
+        make_sequence(which, seq, seed=seed)           # the experiments' own lengths (40 body, 60 arm)
+        return seq
+    clip, azimuth, extra = SYNTH[name]
+    if not (MOCAP / clip).is_file():
+        sys.exit(f"track_set: {MOCAP / clip} not found (set MOCAP=path to ../shared/data/mocap)")
+    subprocess.run([sys.executable, "-m", "torchtrack", "synth", "--bvh", str(MOCAP / clip), "--out", str(seq),
+                    "--frames", str(frames), "--azimuth", str(azimuth), "--quiet", *extra], check=True,
+                   stdout=subprocess.DEVNULL)
+    return seq
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", required=True, help="folder for the sequences (made once, reused)")
+    ap.add_argument("--set", default="ten", choices=sorted(SETS))
+    ap.add_argument("--frames", type=int, default=40)
+    ap.add_argument("--set-kw", action="append", default=[], metavar="KEY=VALUE",
+                    help="a track_sequence keyword (VALUE a Python literal), repeatable")
+    args = ap.parse_args()
+    from torchtrack.data.sequence import load_gt
+    from torchtrack.eval.metrics import evaluate
+    from torchtrack.track.run import track_sequence
+    kw = {}
+    for item in args.set_kw:
+        key, _, value = item.partition("=")
+        try:
+            kw[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            sys.exit(f"track_set: --set-kw {item!r}: the value is not a Python literal")
+    out = Path(args.out) / "seq"
+    rows = {}
+    for name in SETS[args.set]:
+        seq = make(name, out, args.frames)
+        res = track_sequence(seq, model="arm" if name.startswith("arm") else "human", progress=False, **kw)
+        ev = evaluate(res, load_gt(seq / "gt.json"))
+        t = res["time_per_frame"]
+        rows[name] = {"mpjpe_mm": ev["mpjpe_mm"], "error_2d_px": ev["error_2d_px"],
+                      "frames_under_5px": ev["frames_under_5px"], "frames_per_second": round(len(t) / sum(t), 2)}
+        print(f"{name:12s} {ev['mpjpe_mm']:7.1f} mm {ev['error_2d_px']:6.2f} px", file=sys.stderr, flush=True)
+    summary = {"set": args.set, "settings": {k: repr(v) for k, v in kw.items()}, "sequences": rows}
+    for kind, names in (("body", [n for n in rows if not n.startswith("arm")]), ("arm", [n for n in rows if n.startswith("arm")])):
+        if names:
+            summary[f"mean_{kind}"] = {k: round(sum(rows[n][k] for n in names) / len(names), 3)
+                                       for k in ("mpjpe_mm", "error_2d_px", "frames_under_5px")}
+    print(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()
