@@ -123,7 +123,7 @@ def carry(layout, result: FrameResult, start: torch.Tensor):
     predicted by its own motion, not by the estimate's, which jumps when the estimate changes
     lineage."""
     parent = result.extra["parent"]
-    prev = result.extra.get("prev", result.x[parent])
+    prev = result.extra["prev"] if "prev" in result.extra else result.x[parent]
     velocity = layout.difference(result.x, start)[parent]
     return layout.canonical(result.next_pool), prev, velocity
 

@@ -111,7 +111,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ini = load_init(init_path, None, cam)
     name = choose_model(model, ini)
     m = BodyModel(name)
-    if name.startswith("arm"):                     # an arm uses its own clicks; the others must be body joints
+    kind = "arm" if name.startswith("arm") else "human"     # the paper's k, ns, pf, the flow, the free columns
+    if kind == "arm":                              # an arm uses its own clicks; the others must be body joints
         check_joint_names(ini, list(JOINTS15), init_path)
         ini.joints2d = {k: v for k, v in ini.joints2d.items() if k in m.joint_names}
     else:
@@ -123,9 +124,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     if ini.frame != rng.start:
         raise InputError(f"the clicks are on frame {ini.frame} but tracking starts at frame {rng.start}",
                          init_path, "frame")
-    d = paper_defaults(name)
+    d = PAPER_DEFAULTS[kind]
     if flow_preset is None:
-        flow_preset, default_refinement = FLOW_DEFAULTS["arm" if name.startswith("arm") else "human"]
+        flow_preset, default_refinement = FLOW_DEFAULTS[kind]
         flow_refinement = default_refinement if flow_refinement is None else flow_refinement
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
@@ -138,7 +139,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     gen = torch.Generator().manual_seed(seed)
     # the arm's root (the shoulder's place and the torso's orientation) is fixed after the
     # initialisation: the paper's 7-DOF arm; the body tracks all of x_a
-    free = m.layout.mask("joint") if name.startswith("arm") else m.layout.mask("x_a")
+    free = m.layout.mask("joint") if kind == "arm" else m.layout.mask("x_a")
     if method == "css":
         tracker = CovarianceScaledTracker(m, cam, CSSConfig(hypotheses=cfg.hypotheses, samples=samples, scale=css_scale,
                                                             iterations=iterations), cost, free=free, generator=gen)
@@ -200,10 +201,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
             pool_score = r.extra.get("next_score")
             out["evaluations_per_frame"].append(int(r.extra.get("evaluations", 0)))
             best = r.x[r.best]
-            lineage = "parent" in r.extra and not particle       # mht, single: per-hypothesis motion
-            if lineage:
+            if "parent" in r.extra:                              # mht, single: per-hypothesis motion
                 pool, prev_pool, velocity = carry(m.layout, r, start)
-            else:                                                # css: the estimate's motion
+            else:                                                # css, particle filters: the estimate's
                 velocity = None if last is None else m.layout.difference(best, last)   # headings modulo 2π
                 pool = m.layout.canonical(r.next_pool)
                 prev_pool = _parents(pool, r.x, m.layout)
