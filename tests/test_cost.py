@@ -308,3 +308,18 @@ def test_linearised_residual_jacobians_match_finite_differences(scene):
         assert torch.allclose(Fl.jacobian[:, :, k], df, atol=1e-6)
     # residuals at the linearisation point are the candidate offsets
     assert torch.allclose(E.residual, (a.direction[a.owner] * (tgt - a.uv[a.owner])).sum(-1), atol=1e-9)
+
+
+def test_cost_of_a_frame_without_edges_is_finite():
+    """A blank frame (no edge candidate anywhere, e.g. a limb over a plain wall): every contour
+    node takes the outlier option; the cost and its linearisation stay finite (this used to fail
+    building the outlier costs from an empty candidate list)."""
+    cam = Camera.default(160, 120, fov_deg=50)
+    m = BodyModel("arm")
+    f = compute_features(np.full((120, 160, 3), 128, np.uint8))
+    obj = Objective(m, cam, f)
+    x = m.layout.vector({"root_tz": 2.0}, batch=2)
+    res = obj.evaluate(x, linearize=True, cols=m.layout.mask("joint"))
+    assert res.edge.assoc.offset.numel() == 0
+    assert torch.isfinite(res.cost).all() and (res.terms["edge"] > 0).all()
+    assert torch.isfinite(res.edge.jacobian).all()

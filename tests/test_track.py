@@ -332,3 +332,61 @@ def test_initialisation_recovers_proportions_unlike_the_default(tmp_path):
     ratio = np.array([float(pool[0, L.index(n)]) / float(x[L.index(n)]) for n in names])
     scaled = ratio / np.median(ratio)
     assert np.abs(scaled - 1).max() < 0.05, dict(zip(names, scaled.round(3)))
+
+
+def test_arm_pose_from_body_puts_the_arm_where_the_body_has_it():
+    """The arm model's root (the shoulder's place, the thorax's orientation), angles and lengths
+    taken from the full body: both arms' joints coincide with the body's."""
+    from torchtrack.track.initialize import arm_pose_from_body
+    body = BodyModel("human")
+    for side, name in (("r", "arm"), ("l", "arm_left")):
+        arm = BodyModel(name)
+        xb = torch.stack([body.layout.vector({"root_tz": 4.0, "root_yaw": 0.7, "root_pitch": 0.2, "root_roll": -0.1,
+                                              "spine_rot": 0.3, "spine_flex": 0.2, f"{side}_shoulder_flex": 0.8,
+                                              f"{side}_shoulder_abd": 0.4, f"{side}_elbow_flex": 1.0,
+                                              f"{side}_upper_arm_length": 0.3}),
+                          body.layout.vector({"root_tx": 0.5, "root_yaw": -2.5, f"{side}_shoulder_flex": 2.0,
+                                              f"{side}_shoulder_rot": -0.5, f"{side}_elbow_flex": 0.3})])
+        x = arm_pose_from_body(arm, body, xb)
+        ja, jb = arm.joints(x), body.joints(xb)
+        for n in arm.joint_names:
+            assert float((ja[:, arm.joint_names.index(n)] - jb[:, body.joint_names.index(n)]).norm(dim=-1).max()) < 1e-5, n
+
+
+def test_arm_initialisation_takes_the_torso_from_the_clicks(body_seq):
+    """--model arm: with the body's other joints clicked, the torso the arm hangs from is turned as
+    the rendered one (from the full body fitted to the clicks); with the arm's three clicks alone
+    it is upright and faces the camera. Either way the arm's clicks are reproduced."""
+    from torchtrack.data.sequence import Init, Sequence, load_init
+    from torchtrack.image import compute_features
+    from torchtrack.track.initialize import arm_pose_from_body
+    seq = Sequence(body_seq)
+    cam = seq.camera
+    arm, body = BodyModel("arm"), BodyModel("human")
+    L = arm.layout
+    ini = load_init(body_seq / "init.json", body.joint_names, cam)
+    own = {k: v for k, v in ini.joints2d.items() if k in arm.joint_names}
+    others = {k: v for k, v in ini.joints2d.items() if k not in arm.joint_names}
+    feats = compute_features(seq.frame(0))
+    truth = torch.tensor(json.loads((body_seq / "poses.json").read_text())["poses"][0])[None]
+    true_root = arm_pose_from_body(arm, body, truth)
+    rot = [L.index(n) for n in ("root_yaw", "root_pitch", "root_roll")]
+    gt = seq.gt()
+    for clicks, facing in ((others, False), (None, True)):
+        pool, info = initialize_from_clicks(arm, cam, feats, Init(0, dict(own)), k=3, body_clicks=clicks)
+        uv, _ = cam.project(arm.joints(pool[:1]))
+        assert info["reprojection_px"] < 1.0
+        assert np.linalg.norm(uv[0].double().numpy() - gt.joints2d[0][[gt.joints.index(n) for n in arm.joint_names]],
+                              axis=-1).mean() < 3.0
+        assert torch.allclose(pool[:, rot], pool[:1, rot].expand(len(pool), -1))      # one torso for the pool
+        if facing:
+            p = pool[0, [L.index("root_tx"), L.index("root_ty"), L.index("root_tz")]]
+            to_cam = cam.center.to(p) - p
+            to_cam[1] = 0
+            yaw = float(pool[0, rot[0]])
+            front = torch.tensor([-math.sin(yaw), 0.0, -math.cos(yaw)])               # the body faces −z at yaw 0
+            assert float(front @ (to_cam / to_cam.norm())) > 0.9999
+            assert float(pool[0, rot[1]]) == 0.0 and float(pool[0, rot[2]]) == 0.0
+        else:
+            err = (pool[0, rot] - true_root[0, rot]).abs().max()
+            assert float(err) < 10 * D, (pool[0, rot], true_root[0, rot])   # 6° here

@@ -250,7 +250,7 @@ class Objective:
         # (same clothing on both sides: an edge may well be missing, as for an occluded node)
         behind = vis.label_at(rim.uv + cfg.backing_offset * d, b)
         backed = (behind >= 0) & (behind != rim.part)
-        q0 = torch.where(backed, cfg.k_occ * self.rho_out, torch.full_like(e[:1], self.rho_out).expand(b.numel()))
+        q0 = torch.where(backed, cfg.k_occ * self.rho_out, torch.full((b.numel(),), self.rho_out, dtype=x.dtype, device=x.device))
         # soft assignment over the node's candidates and the outlier option
         qmin = q0.scatter_reduce(0, assoc.owner, q, "amin")
         ea = torch.exp(-(q - qmin[assoc.owner]) / T)

@@ -23,7 +23,7 @@ import torch
 
 from ..cost import CostConfig, Objective
 from ..errors import InputError
-from ..ik import _joint_index, fit_joints_2d, fit_joints_3d
+from ..ik import _joint_index, _targets, fit_joints_2d, fit_joints_3d, initial_root_2d
 from ..optim import BodyProblem, LeastSquares, OptimOptions, minimize
 from .hypotheses import prune, uncertain_directions
 from .jumps import depth_flips
@@ -74,6 +74,69 @@ def click_targets(model, init, camera):
     return names, t.unsqueeze(0)
 
 
+ROOT_ROTATION = ("root_yaw", "root_pitch", "root_roll")
+
+
+def face_camera(model, camera, x: torch.Tensor) -> torch.Tensor:
+    """x (B, D) with the root turned level (pitch and roll 0) and its heading towards the camera
+    centre: at zero root angles the body faces −z, so the heading ψ = atan2(−d_x, −d_z) of
+    d = centre − root (world, y down) turns its front to the camera."""
+    L = model.layout
+    x = x.clone()
+    p = x[:, [L.index("root_tx"), L.index("root_ty"), L.index("root_tz")]]
+    d = camera.center.to(p) - p
+    x[:, L.index("root_yaw")] = torch.atan2(-d[:, 0], -d[:, 2])
+    x[:, L.index("root_pitch")] = 0.0
+    x[:, L.index("root_roll")] = 0.0
+    return x
+
+
+def euler_yxz(R: torch.Tensor) -> torch.Tensor:
+    """(B, 3) (yaw, pitch, roll) of rotations R (B, 3, 3) = R_y(yaw) R_x(pitch) R_z(roll), the
+    root's joint order (yaw about the world vertical, then pitch, then roll)."""
+    pitch = torch.asin((-R[:, 1, 2]).clamp(-1, 1))
+    return torch.stack([torch.atan2(R[:, 0, 2], R[:, 2, 2]), pitch, torch.atan2(R[:, 1, 0], R[:, 1, 1])], -1)
+
+
+def arm_from_body(model, camera, body_clicks: dict, pose_prior: float = 0.3, proportion_prior: float = 0.2):
+    """A start (1, D) for the arm ``model`` from clicks of the whole body (``body_clicks``: name →
+    (u, v), at least three trunk joints and the arm's shoulder): the full body model fitted to them
+    (2D IK, four headings, the body's priors) gives the torso's orientation (the thorax frame, in
+    which the shoulder's angles act), the shoulder's place, the arm's angles and its bone lengths
+    (fixed by the whole skeleton, which the arm's own three clicks cannot do)."""
+    from ..model import BodyModel
+    body = BodyModel("human", dtype=model.dtype, device=model.device)
+    names = [n for n in body_clicks if n in body.joint_names]
+    t = torch.tensor([body_clicks[n] for n in names], dtype=model.dtype, device=model.device)[None]
+    fit = fit_joints_2d(body, camera, t, names, free=("x_a", "x_i"), mirror=True, pose_prior=pose_prior,
+                        proportion_prior=proportion_prior)
+    return arm_pose_from_body(model, body, fit.x[:1])
+
+
+def arm_pose_from_body(model, body, xb: torch.Tensor) -> torch.Tensor:
+    """The arm ``model``'s x (B, D) that puts its arm where the full ``body`` model at xb (B, Db) has
+    it: the root at the shoulder, turned as the thorax (in whose frame the shoulder's angles act),
+    the arm's angles and bone lengths copied by name (joints the body lacks stay at rest)."""
+    T = body.frames(xb)
+    R = T[body._joint_frame[body.joint_names.index("thorax")], :, :3, :3]          # (B, 3, 3) world
+    # the root's frame: the body frames are y up, the world y down (the URDFs turn the first link
+    # by π about x), so the thorax's orientation is R_root · diag(1, −1, −1)
+    R = R * torch.tensor([1.0, -1.0, -1.0], dtype=R.dtype, device=R.device)
+    L, Lb = model.layout, body.layout
+    x = L.vector(batch=xb.shape[0], dtype=model.dtype, device=model.device)
+    for i, n in enumerate(L.names):                      # the arm's angles and lengths, as the body has them
+        if n in Lb._index and L.kinds[i] in ("joint", "proportion"):
+            x[:, i] = xb[:, Lb.index(n)]
+    side = "l" if any(n.startswith("l_") and n.endswith("shoulder_flex") for n in L.names) else "r"
+    sh = body.joints(xb)[:, body.joint_names.index(f"{side}_shoulder")]
+    for k, n in enumerate(("root_tx", "root_ty", "root_tz")):
+        x[:, L.index(n)] = sh[:, k]
+    e = euler_yxz(R)
+    for k, n in enumerate(ROOT_ROTATION):
+        x[:, L.index(n)] = e[:, k]
+    return L.clamp(x)
+
+
 def _click_problem(model, camera, names, target, sigma):
     idx = _joint_index(model, names)
     from ..ik import _joint_jacobian
@@ -90,13 +153,17 @@ def _click_problem(model, camera, names, target, sigma):
 
 
 def initialize_from_clicks(model, camera, features, init, k: int = 7, config: InitConfig | None = None,
-               cost: CostConfig | None = None):
+               cost: CostConfig | None = None, body_clicks: dict | None = None):
     """The initial pool (≤ k, D) from 2D clicks, and diagnostics.
 
     Args:
         model, camera: the body model and camera. features: the first frame's ``FrameFeatures``.
         init: ``torchtrack.data.sequence.Init`` (clicked joints, any subset of the model's).
         k: pool size.
+        body_clicks: for an arm model, clicks of other body joints (name → (u, v); the 15 joints'
+            names): with three trunk joints among them, the torso's orientation, the shoulder's
+            place and the bone lengths come from the full body fitted to them (``arm_from_body``);
+            otherwise the torso is taken upright, facing the camera.
 
     Returns:
         pool (k', D) sorted by cost (the first is the initial estimate), and a dict of the stage
@@ -108,10 +175,29 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
     names, target = click_targets(model, init, camera)
     idx = _joint_index(model, names)
     cam = camera.to(dtype=model.dtype, device=model.device)
-    # stage 1: pose and proportions from the clicks, from four headings (all kept: the clicks
-    # rarely tell them apart, the image will)
-    s1 = fit_joints_2d(model, cam, target, names, free=("x_a", "x_i"), mirror=True, all_starts=True,
-                       pose_prior=pose_prior, proportion_prior=proportion_prior)
+    pose = L.mask("x_a")                    # the pose columns the initialisation fits
+    lengths = L.mask("x_i")                 # and the proportions
+    if model.is_arm:
+        # an arm's three clicks say nothing of the torso it hangs from: left free, its orientation
+        # soaks up the arm's direction (the joint angles' pull to the rest pose makes that cheaper
+        # than bending the shoulder), and the shoulder's limits then act about a wrongly turned
+        # torso. The torso is taken upright and facing the camera (tracking holds it there).
+        pose &= ~torch.tensor([n in ROOT_ROTATION for n in L.names])
+        from ..ik import TRUNK
+        clicks = {**(body_clicks or {}), **init.joints2d}
+        if sum(n in clicks for n in TRUNK) >= 3:    # the torso, shoulder and lengths from the body
+            x0 = arm_from_body(model, cam, clicks)
+            lengths = torch.zeros_like(lengths)
+        else:
+            _, valid, tgt, _ = _targets(model, target, len(idx), 2, None)
+            x0 = face_camera(model, cam, initial_root_2d(model, cam, tgt, valid, idx))
+        s1 = fit_joints_2d(model, cam, target, names, x0=x0, free=pose | lengths, mirror=True,
+                           pose_prior=pose_prior, proportion_prior=proportion_prior)
+    else:
+        # stage 1: pose and proportions from the clicks, from four headings (all kept: the clicks
+        # rarely tell them apart, the image will)
+        s1 = fit_joints_2d(model, cam, target, names, free=("x_a", "x_i"), mirror=True, all_starts=True,
+                           pose_prior=pose_prior, proportion_prior=proportion_prior)
     r1 = (cam.project(model.joints(s1.x)[:, idx])[0] - target).norm(dim=-1).mean(1)
     best1 = int(torch.argmin(r1))
     x1 = s1.x[best1:best1 + 1]
@@ -119,8 +205,8 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
     flips = depth_flips(model, cam, x1, names)
     cands = [s1.x]
     if len(flips):
-        f3 = fit_joints_3d(model, flips, x0=x1.expand(len(flips), -1), free=("x_a",), mirror=False)
-        f2 = fit_joints_2d(model, cam, target.expand(len(flips), -1, -1), names, x0=f3.x, free=("x_a",),
+        f3 = fit_joints_3d(model, flips, x0=x1.expand(len(flips), -1), free=pose, mirror=False)
+        f2 = fit_joints_2d(model, cam, target.expand(len(flips), -1, -1), names, x0=f3.x, free=pose,
                            pose_prior=pose_prior, proportion_prior=proportion_prior)
         cands.append(f2.x)
     X = torch.cat(cands)
@@ -135,10 +221,10 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
     opts = OptimOptions(max_iter=cfg.stage_iterations)
     if cfg.fit_shape:
         X = minimize(prob, X, lo, hi, W, sizes, opts).x                        # stage 2
-        free3 = L.mask("x_a", "x_i") | sizes
+        free3 = pose | lengths | sizes
         r3 = minimize(prob, X, lo, hi, W, free3, opts)                          # stage 3
     else:
-        free3 = L.mask("x_a")
+        free3 = pose
         r3 = minimize(prob, X, lo, hi, W, free3, opts)
     X, c = L.canonical(r3.x), r3.cost                     # headings modulo 2π: duplicates merge
     keep = prune(X, c, k, W, 0.5, L.periodic)

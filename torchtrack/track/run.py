@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -37,6 +38,12 @@ PAPER_DEFAULTS = {"arm": dict(hypotheses=3, directions=1, factor=1), "human": di
 # refinement 13.0 -> 9.1 px mean 2D error against ``ultrafast`` (the refinement smooths away a
 # fast hand's motion); on four arm sequences it was worse (25.0 -> 29.9 px) and slower.
 FLOW_DEFAULTS = {"arm": ("ultrafast", None), "human": ("medium", 0)}
+
+# σ (radians) of the cost's pull of the joint angles to the rest pose (``CostConfig.pose_sigma``)
+# per model kind. An arm's upper arm and forearm each have two depth branches with one image; the
+# pull picks the less extreme. Measured on the §6 arm experiment with seeds 0–3 (torso facing the
+# camera): σ = 0 / 1 / 0.5 / 0.3 / 0.2 / 0.15 gave 120 / 110 / 94 / 63 / 68 / 107 mm mean MPJPE.
+POSE_DEFAULTS = {"arm": 0.3, "human": 0.0}
 
 
 def paper_defaults(name: str) -> dict:
@@ -76,7 +83,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    particles: int | None = None, layers: int = 5, survival: float = 0.5, diffusion: float = 0.5,
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
                    flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float = 0.0, memory: float = 0.0, jumps: int = 0,
-                   pf_start: str = "best") -> dict:
+                   pf_start: str = "best", pose_sigma: float | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -85,6 +92,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     in metric units; no velocity prediction: the diffusion is their motion model).
     ``init_cache``: a dict shared between calls on the same sequence, so that every method starts
     from the same initialisation (``torchtrack compare``).
+    ``pose_sigma``: σ (radians) of the cost's pull of the joint angles to the rest pose
+    (``CostConfig.pose_sigma``; default ``POSE_DEFAULTS`` per model kind: 0.3 for an arm, 0 for a
+    body; or ``cost``'s when ``cost`` is given).
     ``flow_preset`` / ``flow_refinement``: the DIS optical flow (``FLOW_DEFAULTS`` per model kind
     when the preset is not given: a body ``medium`` without variational refinement, an arm
     ``ultrafast``; a preset given alone keeps its own refinement)."""
@@ -97,7 +107,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--iterations", iterations >= 1, iterations), ("--jumps", jumps >= 0, jumps),
               ("--flow-preset", flow_preset in (None, "ultrafast", "fast", "medium"), flow_preset),
               ("--flow-refinement", flow_refinement is None or flow_refinement >= 0, flow_refinement),
-              ("--pf-start", pf_start in ("best", "pool"), pf_start)]
+              ("--pf-start", pf_start in ("best", "pool"), pf_start),
+              ("--pose-sigma", pose_sigma is None or pose_sigma >= 0, pose_sigma)]
     for opt, ok, v in checks:
         if not ok or (isinstance(v, float) and v != v):
             raise InputError(f"invalid value {v!r}", None, opt)
@@ -114,8 +125,10 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     kind = "arm" if name.startswith("arm") else "human"     # the paper's k, ns, pf, the flow, the free columns
     if kind == "arm":                              # an arm uses its own clicks; the others must be body joints
         check_joint_names(ini, list(JOINTS15), init_path)
+        body_clicks = {k: v for k, v in ini.joints2d.items() if k not in m.joint_names}   # the torso's
         ini.joints2d = {k: v for k, v in ini.joints2d.items() if k in m.joint_names}
     else:
+        body_clicks = None
         check_joint_names(ini, m.joint_names, init_path)
     if len(ini.joints2d) < 3:
         raise InputError(f"at least 3 clicked joints are needed, got {len(ini.joints2d)}",
@@ -128,6 +141,10 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     if flow_preset is None:
         flow_preset, default_refinement = FLOW_DEFAULTS[kind]
         flow_refinement = default_refinement if flow_refinement is None else flow_refinement
+    if cost is None:
+        cost = CostConfig(pose_sigma=POSE_DEFAULTS[kind] if pose_sigma is None else pose_sigma)
+    elif pose_sigma is not None:
+        cost = replace(cost, pose_sigma=pose_sigma)
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
                     dynamics=dynamics, memory=memory, jumps=jumps)
@@ -154,7 +171,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
            "parameters": {"names": m.layout.names, "values": []}, "hypotheses": [], "time_per_frame": [],
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
                         "factor": cfg.factor, "iterations": cfg.iterations, "velocity": cfg.velocity, "seed": seed,
-                        "frames": [rng.start, rng.stop], "robust": (cost or CostConfig()).robust,
+                        "frames": [rng.start, rng.stop], "robust": cost.robust, "pose_sigma": cost.pose_sigma,
                         "flow_preset": flow_preset, "flow_refinement": flow_refinement, "dynamics": dynamics, "memory": memory, "jumps": jumps}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
@@ -180,7 +197,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     pool, info = init_cache[key]
                     pool = pool.clone()
                 else:
-                    pool, info = initialize_from_clicks(m, cam, feats, ini, k=k_init)
+                    pool, info = initialize_from_clicks(m, cam, feats, ini, k=k_init, body_clicks=body_clicks)
                     if init_cache is not None:
                         init_cache[key] = (pool.clone(), info)
                 if not particle:
