@@ -354,12 +354,12 @@ def test_arm_pose_from_body_puts_the_arm_where_the_body_has_it():
 
 
 def test_arm_initialisation_takes_the_torso_from_the_clicks(body_seq):
-    """--model arm: with the body's other joints clicked, the torso the arm hangs from is turned as
-    the rendered one (from the full body fitted to the clicks); with the arm's three clicks alone
-    it is upright and faces the camera. Either way the arm's clicks are reproduced."""
+    """--model arm: the torso the arm hangs from is held upright and facing the camera, and, with
+    the body's other joints clicked, also turned as the full body fitted to the clicks has it
+    (close to the rendered one); the pool reproduces the arm's clicks either way."""
     from torchtrack.data.sequence import Init, Sequence, load_init
     from torchtrack.image import compute_features
-    from torchtrack.track.initialize import arm_pose_from_body
+    from torchtrack.track.initialize import arm_from_body, arm_pose_from_body
     seq = Sequence(body_seq)
     cam = seq.camera
     arm, body = BodyModel("arm"), BodyModel("human")
@@ -371,22 +371,23 @@ def test_arm_initialisation_takes_the_torso_from_the_clicks(body_seq):
     truth = torch.tensor(json.loads((body_seq / "poses.json").read_text())["poses"][0])[None]
     true_root = arm_pose_from_body(arm, body, truth)
     rot = [L.index(n) for n in ("root_yaw", "root_pitch", "root_roll")]
+    from_body = arm_from_body(arm, cam, ini.joints2d)
+    assert float((from_body[0, rot] - true_root[0, rot]).abs().max()) < 10 * D        # 6° here
     gt = seq.gt()
-    for clicks, facing in ((others, False), (None, True)):
+    for clicks in (others, None):
         pool, info = initialize_from_clicks(arm, cam, feats, Init(0, dict(own)), k=3, body_clicks=clicks)
         uv, _ = cam.project(arm.joints(pool[:1]))
         assert info["reprojection_px"] < 1.0
         assert np.linalg.norm(uv[0].double().numpy() - gt.joints2d[0][[gt.joints.index(n) for n in arm.joint_names]],
                               axis=-1).mean() < 3.0
-        assert torch.allclose(pool[:, rot], pool[:1, rot].expand(len(pool), -1))      # one torso for the pool
-        if facing:
-            p = pool[0, [L.index("root_tx"), L.index("root_ty"), L.index("root_tz")]]
-            to_cam = cam.center.to(p) - p
-            to_cam[1] = 0
-            yaw = float(pool[0, rot[0]])
-            front = torch.tensor([-math.sin(yaw), 0.0, -math.cos(yaw)])               # the body faces −z at yaw 0
-            assert float(front @ (to_cam / to_cam.norm())) > 0.9999
-            assert float(pool[0, rot[1]]) == 0.0 and float(pool[0, rot[2]]) == 0.0
-        else:
-            err = (pool[0, rot] - true_root[0, rot]).abs().max()
-            assert float(err) < 10 * D, (pool[0, rot], true_root[0, rot])   # 6° here
+        for x in pool:
+            facing = float(x[rot[1]]) == 0.0 and float(x[rot[2]]) == 0.0
+            if facing:                                                      # upright, front to the camera
+                p = x[[L.index("root_tx"), L.index("root_ty"), L.index("root_tz")]]
+                to_cam = cam.center.to(p) - p
+                to_cam[1] = 0
+                yaw = float(x[rot[0]])
+                front = torch.tensor([-math.sin(yaw), 0.0, -math.cos(yaw)])       # the body faces −z at yaw 0
+                assert float(front @ (to_cam / to_cam.norm())) > 0.9999
+            else:                                                           # the body's torso
+                assert clicks is not None and torch.allclose(x[rot], from_body[0, rot], atol=1e-3)

@@ -91,6 +91,19 @@ def face_camera(model, camera, x: torch.Tensor) -> torch.Tensor:
     return x
 
 
+def on_click_ray(model, camera, x: torch.Tensor, uv: torch.Tensor) -> torch.Tensor:
+    """x (B, D) with the root moved, at its depth in the camera, onto the viewing ray of pixel uv (2,)."""
+    L = model.layout
+    x = x.clone()
+    cols = [L.index("root_tx"), L.index("root_ty"), L.index("root_tz")]
+    z = camera.to_camera(x[:, cols])[:, 2:3]                                     # (B, 1) depth
+    K = camera.K.to(x)
+    ray = torch.linalg.solve(K, torch.cat([uv.to(x), uv.new_ones(1).to(x)]))      # (3,) at depth 1
+    p_cam = z * ray
+    x[:, cols] = (p_cam - camera.t.to(x)) @ camera.R.to(x)
+    return x
+
+
 def euler_yxz(R: torch.Tensor) -> torch.Tensor:
     """(B, 3) (yaw, pitch, roll) of rotations R (B, 3, 3) = R_y(yaw) R_x(pitch) R_z(roll), the
     root's joint order (yaw about the world vertical, then pitch, then roll)."""
@@ -161,9 +174,10 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
         init: ``torchtrack.data.sequence.Init`` (clicked joints, any subset of the model's).
         k: pool size.
         body_clicks: for an arm model, clicks of other body joints (name → (u, v); the 15 joints'
-            names): with three trunk joints among them, the torso's orientation, the shoulder's
-            place and the bone lengths come from the full body fitted to them (``arm_from_body``);
-            otherwise the torso is taken upright, facing the camera.
+            names). An arm's torso is held upright and facing the camera (``face_camera``); with
+            three trunk joints among all the clicks, the shoulder's depth comes from the full body
+            fitted to them, and the body's torso orientation and bone lengths (``arm_from_body``)
+            make a second set of candidates.
 
     Returns:
         pool (k', D) sorted by cost (the first is the initial estimate), and a dict of the stage
@@ -177,38 +191,50 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
     cam = camera.to(dtype=model.dtype, device=model.device)
     pose = L.mask("x_a")                    # the pose columns the initialisation fits
     lengths = L.mask("x_i")                 # and the proportions
+    tops = None                             # the stage-1 fits whose depth flips are tried (default: the best)
     if model.is_arm:
         # an arm's three clicks say nothing of the torso it hangs from: left free, its orientation
         # soaks up the arm's direction (the joint angles' pull to the rest pose makes that cheaper
         # than bending the shoulder), and the shoulder's limits then act about a wrongly turned
-        # torso. The torso is taken upright and facing the camera (tracking holds it there).
+        # torso. It is held instead, one torso per start, which tracking keeps: upright and facing
+        # the camera, and, with three trunk joints clicked, also as the full body fitted to the
+        # clicks has it (whose heading the clicks fix only loosely: narrow shoulders look like a
+        # turned trunk), with the body's bone lengths; the image picks among them.
         pose &= ~torch.tensor([n in ROOT_ROTATION for n in L.names])
         from ..ik import TRUNK
         clicks = {**(body_clicks or {}), **init.joints2d}
-        if sum(n in clicks for n in TRUNK) >= 3:    # the torso, shoulder and lengths from the body
-            x0 = arm_from_body(model, cam, clicks)
-            lengths = torch.zeros_like(lengths)
-        else:
+        sh = names.index(model.joint_names[0]) if model.joint_names[0] in names else None
+        if sum(n in clicks for n in TRUNK) >= 3 and sh is not None:
+            # the shoulder at the body's depth, on its click's viewing ray, and held: how far along
+            # the ray it lies the arm's clicks cannot say (left free, the fit slides it towards the
+            # camera, where the arm can point at the camera and keep its angles near rest)
+            xb = on_click_ray(model, cam, arm_from_body(model, cam, clicks), target[0, sh])
+            pose = L.mask("joint")
+            starts = [(face_camera(model, cam, xb), pose | lengths), (xb, pose)]
+        else:                                # from the depth at which the arm's bones have their image lengths
             _, valid, tgt, _ = _targets(model, target, len(idx), 2, None)
-            x0 = face_camera(model, cam, initial_root_2d(model, cam, tgt, valid, idx))
-        s1 = fit_joints_2d(model, cam, target, names, x0=x0, free=pose | lengths, mirror=True,
-                           pose_prior=pose_prior, proportion_prior=proportion_prior)
+            starts = [(face_camera(model, cam, initial_root_2d(model, cam, tgt, valid, idx)), pose | lengths)]
+        s1x = torch.cat([fit_joints_2d(model, cam, target, names, x0=x0, free=free, mirror=True, pose_prior=pose_prior,
+                                       proportion_prior=proportion_prior).x for x0, free in starts])
+        tops = list(range(len(s1x)))
     else:
         # stage 1: pose and proportions from the clicks, from four headings (all kept: the clicks
         # rarely tell them apart, the image will)
-        s1 = fit_joints_2d(model, cam, target, names, free=("x_a", "x_i"), mirror=True, all_starts=True,
-                           pose_prior=pose_prior, proportion_prior=proportion_prior)
-    r1 = (cam.project(model.joints(s1.x)[:, idx])[0] - target).norm(dim=-1).mean(1)
+        s1x = fit_joints_2d(model, cam, target, names, free=("x_a", "x_i"), mirror=True, all_starts=True,
+                            pose_prior=pose_prior, proportion_prior=proportion_prior).x
+    r1 = (cam.project(model.joints(s1x)[:, idx])[0] - target).norm(dim=-1).mean(1)
     best1 = int(torch.argmin(r1))
-    x1 = s1.x[best1:best1 + 1]
-    # depth flips of each clicked bone of the best stage-1 fit, refitted
-    flips = depth_flips(model, cam, x1, names)
-    cands = [s1.x]
-    if len(flips):
-        f3 = fit_joints_3d(model, flips, x0=x1.expand(len(flips), -1), free=pose, mirror=False)
-        f2 = fit_joints_2d(model, cam, target.expand(len(flips), -1, -1), names, x0=f3.x, free=pose,
-                           pose_prior=pose_prior, proportion_prior=proportion_prior)
-        cands.append(f2.x)
+    # depth flips of each clicked bone of the best stage-1 fit (an arm: of each torso's), refitted
+    cands, n_flips = [s1x], 0
+    for b1 in (tops if tops is not None else [best1]):
+        x1 = s1x[b1:b1 + 1]
+        flips = depth_flips(model, cam, x1, names)
+        n_flips += len(flips)
+        if len(flips):
+            f3 = fit_joints_3d(model, flips, x0=x1.expand(len(flips), -1), free=pose, mirror=False)
+            f2 = fit_joints_2d(model, cam, target.expand(len(flips), -1, -1), names, x0=f3.x, free=pose,
+                               pose_prior=pose_prior, proportion_prior=proportion_prior)
+            cands.append(f2.x)
     X = torch.cat(cands)
     reproj = (cam.project(model.joints(X)[:, idx])[0] - target).norm(dim=-1).mean(1)
     X = X[reproj <= max(cfg.flip_tolerance, float(reproj.min()) + 1.0)]
@@ -245,6 +271,6 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
         keep = prune(allx, allc, k, W, 0.5, L.periodic)
         pool, pc = allx[keep], allc[keep]
     err = (cam.project(model.joints(pool[:1])[:, idx])[0] - target).norm(dim=-1)
-    info = {"clicked": names, "flips_tried": int(len(flips)), "candidates": int(X.shape[0]),
+    info = {"clicked": names, "flips_tried": int(n_flips), "candidates": int(X.shape[0]),
             "reprojection_px": float(err.mean()), "stage1_reprojection_px": float(r1[best1])}
     return pool, info
