@@ -13,7 +13,8 @@ the share of frames under 5 px and frames/s, and the means over the body sequenc
 sequences. The sets: ``ten`` (the comparison's four, the two §6 experiments, Bandai punch,
 raise-both-hands and bow, FAIR jumping), ``heldout`` (Bandai kick, walk-turn-left and
 wave-right-hand, CMU jumping jacks, martial 04 and 16_15), ``arms`` (the arm experiment with seeds
-1-3), ``all``.
+0-3), ``mocap_arms`` (nine of the body sequences, each tracked with ``--model arm`` on the arm
+that moves more, from the sequence's full clicks), ``all`` (the first three).
 """
 import argparse
 import ast
@@ -44,6 +45,10 @@ EXPERIMENTS = {"body6": ("body", 0), "arm6": ("arm", 0), "arm_s1": ("arm", 1), "
 SETS = {"ten": ["walk_07_03", "dance_05_15", "jump_13_32", "wave_fair", "body6", "arm6", "punch", "raise", "bow", "fjump"],
         "heldout": ["kick", "turn", "bwave", "jjacks", "martial", "c1615"],
         "arms": ["arm6", "arm_s1", "arm_s2", "arm_s3"]}
+# the arm of a full-body sequence (the one that moves more, relative to its shoulder), tracked with
+# --model arm from the sequence's full clicks
+SETS["mocap_arms"] = [f"{n}:arm" for n in ("bwave", "punch", "raise", "wave_fair", "dance_05_15", "jump_13_32", "bow",
+                                           "fjump", "walk_07_03")]
 SETS["all"] = list(dict.fromkeys(SETS["ten"] + SETS["heldout"] + SETS["arms"]))
 
 
@@ -86,15 +91,25 @@ def main():
     out = Path(args.out) / "seq"
     rows = {}
     for name in SETS[args.set]:
-        seq = make(name, out, args.frames)
-        res = track_sequence(seq, model="arm" if name.startswith("arm") else "human", progress=False, **kw)
+        base, _, arm = name.partition(":")
+        seq = make(base, out, args.frames)
+        model = "arm" if name.startswith("arm") else "human"
+        if arm:                                  # the arm that moves more, relative to its shoulder
+            g = json.loads((seq / "gt.json").read_text())
+            j = g["joints"]
+            motion = {s: sum(max(f[j.index(f"{s}_wrist")][k] - f[j.index(f"{s}_shoulder")][k] for f in g["joints3d"]) -
+                             min(f[j.index(f"{s}_wrist")][k] - f[j.index(f"{s}_shoulder")][k] for f in g["joints3d"])
+                             for k in range(3)) for s in "lr"}
+            model = "arm" if motion["r"] >= motion["l"] else "arm_left"
+        res = track_sequence(seq, model=model, progress=False, **kw)
         ev = evaluate(res, load_gt(seq / "gt.json"))
         t = res["time_per_frame"]
         rows[name] = {"mpjpe_mm": ev["mpjpe_mm"], "error_2d_px": ev["error_2d_px"],
                       "frames_under_5px": ev["frames_under_5px"], "frames_per_second": round(len(t) / sum(t), 2)}
         print(f"{name:12s} {ev['mpjpe_mm']:7.1f} mm {ev['error_2d_px']:6.2f} px", file=sys.stderr, flush=True)
     summary = {"set": args.set, "settings": {k: repr(v) for k, v in kw.items()}, "sequences": rows}
-    for kind, names in (("body", [n for n in rows if not n.startswith("arm")]), ("arm", [n for n in rows if n.startswith("arm")])):
+    is_arm = {n: n.startswith("arm") or n.endswith(":arm") for n in rows}
+    for kind, names in (("body", [n for n in rows if not is_arm[n]]), ("arm", [n for n in rows if is_arm[n]])):
         if names:
             summary[f"mean_{kind}"] = {k: round(sum(rows[n][k] for n in names) / len(names), 3)
                                        for k in ("mpjpe_mm", "error_2d_px", "frames_under_5px")}
