@@ -391,3 +391,22 @@ def test_arm_initialisation_takes_the_torso_from_the_clicks(body_seq):
                 assert float(front @ (to_cam / to_cam.norm())) > 0.9999
             else:                                                           # the body's torso
                 assert clicks is not None and torch.allclose(x[rot], from_body[0, rot], atol=1e-3)
+
+
+def test_track_arm_from_body_clicks_cli(body_seq, tmp_path):
+    """`track --model arm` on a sequence whose init.json clicks the whole body: follows the right
+    arm (the other clicks place its torso), with the arm's rest pull recorded in the settings; a
+    bad --pose-sigma is one clear error and no result."""
+    out = tmp_path / "arm.json"
+    r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(body_seq), "--out", str(out), "--model", "arm",
+                        "--frames", "0:3", "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    assert res["joints"] == ["r_shoulder", "r_elbow", "r_wrist"] and res["settings"]["pose_sigma"] == 0.3
+    gt = json.loads((body_seq / "gt.json").read_text())
+    g2 = np.array(gt["joints2d"])[:2][:, [gt["joints"].index(n) for n in res["joints"]]]
+    assert np.linalg.norm(np.array(res["joints2d"])[:2] - g2, axis=-1).mean() < 3.0   # (this 6-frame copy moves fast after)
+    bad = tmp_path / "bad.json"
+    r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(body_seq), "--out", str(bad), "--model", "arm",
+                        "--pose-sigma", "-1", "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--pose-sigma" in r.stderr and "Traceback" not in r.stderr and not bad.exists()
