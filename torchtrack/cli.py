@@ -372,7 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lambda: estimate = least discounted cost along a hypothesis' lineage (0: the paper)")
     p.add_argument("--pose-sigma", type=float, default=None,
                    help="sigma (radians) of the cost's pull of the joint angles to the rest pose, which picks the "
-                        "less extreme of a limb's depth branches (default: 0.3 for an arm, 0 for a body)")
+                        "less extreme of a limb's depth branches (default: 0.3 for an arm, 1 for a body; 0: none, the paper)")
     p.add_argument("--hypotheses", type=int, help="k (paper: 7 body, 3 arm)")
     p.add_argument("--directions", type=int, help="ns (paper: 3 body, 1 arm)")
     p.add_argument("--factor", type=int, help="pf (paper: 1)")

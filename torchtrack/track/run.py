@@ -40,10 +40,12 @@ PAPER_DEFAULTS = {"arm": dict(hypotheses=3, directions=1, factor=1), "human": di
 FLOW_DEFAULTS = {"arm": ("ultrafast", None), "human": ("medium", 0)}
 
 # σ (radians) of the cost's pull of the joint angles to the rest pose (``CostConfig.pose_sigma``)
-# per model kind. An arm's upper arm and forearm each have two depth branches with one image; the
-# pull picks the less extreme. Measured on the §6 arm experiment with seeds 0–3 (torso facing the
-# camera): σ = 0 / 1 / 0.5 / 0.3 / 0.2 / 0.15 gave 120 / 110 / 94 / 63 / 68 / 107 mm mean MPJPE.
-POSE_DEFAULTS = {"arm": 0.3, "human": 0.0}
+# per model kind. Each limb bone has two depth branches with one image; the pull picks the less
+# extreme. Arm: on the §6 arm experiment with seeds 0–3 (torso facing the camera) σ = 0 / 1 / 0.5
+# / 0.3 / 0.2 / 0.15 gave 120 / 110 / 94 / 63 / 68 / 107 mm mean MPJPE. Body: on the 15 body
+# sequences of scripts/track_set.py (ten, heldout) σ = 0 / 1 gave 138.2 / 132.5 mm, 8.0 / 7.2 px
+# (0.5 and 2 worse); the real NTU clip's drinking arm is followed further (by eye).
+POSE_DEFAULTS = {"arm": 0.3, "human": 1.0}
 
 
 def paper_defaults(name: str) -> dict:
@@ -93,7 +95,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``init_cache``: a dict shared between calls on the same sequence, so that every method starts
     from the same initialisation (``torchtrack compare``).
     ``pose_sigma``: σ (radians) of the cost's pull of the joint angles to the rest pose
-    (``CostConfig.pose_sigma``; default ``POSE_DEFAULTS`` per model kind: 0.3 for an arm, 0 for a
+    (``CostConfig.pose_sigma``; default ``POSE_DEFAULTS`` per model kind: 0.3 for an arm, 1 for a
     body; or ``cost``'s when ``cost`` is given).
     ``flow_preset`` / ``flow_refinement``: the DIS optical flow (``FLOW_DEFAULTS`` per model kind
     when the preset is not given: a body ``medium`` without variational refinement, an arm
