@@ -24,6 +24,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 MOCAP = Path(os.environ.get("MOCAP", Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"))
 SYNTH = {   # name: (clip under MOCAP, azimuth, extra synth options)
     "walk_07_03": ("cmu/daz_friendly/07_03.bvh", 60, []),
@@ -96,10 +98,8 @@ def main():
         model = "arm" if name.startswith("arm") else "human"
         if arm:                                  # the arm that moves more, relative to its shoulder
             g = json.loads((seq / "gt.json").read_text())
-            j = g["joints"]
-            motion = {s: sum(max(f[j.index(f"{s}_wrist")][k] - f[j.index(f"{s}_shoulder")][k] for f in g["joints3d"]) -
-                             min(f[j.index(f"{s}_wrist")][k] - f[j.index(f"{s}_shoulder")][k] for f in g["joints3d"])
-                             for k in range(3)) for s in "lr"}
+            j, p3 = g["joints"], np.asarray(g["joints3d"])
+            motion = {s: np.ptp(p3[:, j.index(f"{s}_wrist")] - p3[:, j.index(f"{s}_shoulder")], 0).sum() for s in "lr"}
             model = "arm" if motion["r"] >= motion["l"] else "arm_left"
         res = track_sequence(seq, model=model, progress=False, **kw)
         ev = evaluate(res, load_gt(seq / "gt.json"))

@@ -99,3 +99,12 @@ def test_missing_and_malformed_camera_file(tmp_path):
     p.write_text(json.dumps({k: v for k, v in GOOD.items() if k != "K"}))
     with pytest.raises(InputError, match="field 'K': missing"):
         Camera.load(p)
+
+
+def test_unproject_inverts_project():
+    cam = Camera.look_at([0.5, -1.0, -3.0], [0.0, 0.0, 1.0], 320, 240, fov_deg=60)
+    g = torch.Generator().manual_seed(0)
+    pts = torch.randn(2, 5, 3, generator=g, dtype=torch.float64) + torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)
+    cam = cam.to(dtype=torch.float64)
+    uv, z = cam.project(pts)
+    assert torch.allclose(cam.unproject(uv, z), pts, atol=1e-9)

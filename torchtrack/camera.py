@@ -82,6 +82,11 @@ class Camera:
         """World points (..., 3) → camera coordinates (..., 3)."""
         return points @ self.R.T.to(points) + self.t.to(points)
 
+    def unproject(self, uv: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
+        """World points (..., 3) at camera depth ``depth`` (...) on the viewing rays of pixels uv (..., 2)."""
+        ray = torch.linalg.solve(self.K.to(uv), torch.cat([uv, torch.ones_like(uv[..., :1])], -1).unsqueeze(-1))[..., 0]
+        return (ray * depth.unsqueeze(-1) - self.t.to(uv)) @ self.R.to(uv)
+
     def project(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Project world points.
 

@@ -256,9 +256,7 @@ def initial_root_2d(model: BodyModel, camera: Camera, target: torch.Tensor, vali
         L3 = (j0[0, 1:] - j0[0, :-1]).norm(dim=-1).sum()
         l2 = ((target[:, 1:] - target[:, :-1]).norm(dim=-1) * (v[:, 1:] * v[:, :-1])).sum(1)
         depth = (float(camera.K[0, 0]) * L3 / l2.clamp_min(1e-6)).clamp(0.3, 50)
-    ray = torch.linalg.solve(camera.K.to(target), torch.cat([mt, torch.ones_like(mt[:, :1])], -1).unsqueeze(-1))[..., 0]
-    p_cam = ray * depth[:, None]                                          # the clicks' centre, camera frame
-    p_world = (p_cam - camera.t.to(target)) @ camera.R.to(target)
+    p_world = camera.unproject(mt, depth)                                 # the clicks' centre
     centre0 = (j0 * v[..., None]).sum(1) / cnt[:, None] - x0[:, [L.index("root_tx"), L.index("root_ty"),
                                                                  L.index("root_tz")]]
     for k, n in enumerate(("root_tx", "root_ty", "root_tz")):

@@ -23,7 +23,8 @@ import torch
 
 from ..cost import CostConfig, Objective
 from ..errors import InputError
-from ..ik import _joint_index, _targets, fit_joints_2d, fit_joints_3d, initial_root_2d
+from ..ik import TRUNK, _joint_index, _targets, fit_joints_2d, fit_joints_3d, initial_root_2d
+from ..model import BodyModel
 from ..optim import BodyProblem, LeastSquares, OptimOptions, minimize
 from .hypotheses import prune, uncertain_directions
 from .jumps import depth_flips
@@ -96,11 +97,8 @@ def on_click_ray(model, camera, x: torch.Tensor, uv: torch.Tensor) -> torch.Tens
     L = model.layout
     x = x.clone()
     cols = [L.index("root_tx"), L.index("root_ty"), L.index("root_tz")]
-    z = camera.to_camera(x[:, cols])[:, 2:3]                                     # (B, 1) depth
-    K = camera.K.to(x)
-    ray = torch.linalg.solve(K, torch.cat([uv.to(x), uv.new_ones(1).to(x)]))      # (3,) at depth 1
-    p_cam = z * ray
-    x[:, cols] = (p_cam - camera.t.to(x)) @ camera.R.to(x)
+    depth = camera.to_camera(x[:, cols])[:, 2]                                   # (B,)
+    x[:, cols] = camera.unproject(uv.to(x).expand(len(x), 2), depth)
     return x
 
 
@@ -117,7 +115,6 @@ def arm_from_body(model, camera, body_clicks: dict, pose_prior: float = 0.3, pro
     (2D IK, four headings, the body's priors) gives the torso's orientation (the thorax frame, in
     which the shoulder's angles act), the shoulder's place, the arm's angles and its bone lengths
     (fixed by the whole skeleton, which the arm's own three clicks cannot do)."""
-    from ..model import BodyModel
     body = BodyModel("human", dtype=model.dtype, device=model.device)
     names = [n for n in body_clicks if n in body.joint_names]
     t = torch.tensor([body_clicks[n] for n in names], dtype=model.dtype, device=model.device)[None]
@@ -140,8 +137,7 @@ def arm_pose_from_body(model, body, xb: torch.Tensor) -> torch.Tensor:
     for i, n in enumerate(L.names):                      # the arm's angles and lengths, as the body has them
         if n in Lb._index and L.kinds[i] in ("joint", "proportion"):
             x[:, i] = xb[:, Lb.index(n)]
-    side = "l" if any(n.startswith("l_") and n.endswith("shoulder_flex") for n in L.names) else "r"
-    sh = body.joints(xb)[:, body.joint_names.index(f"{side}_shoulder")]
+    sh = T[body._joint_frame[body.joint_names.index(model.joint_names[0])], :, :3, 3]   # the arm's shoulder
     for k, n in enumerate(("root_tx", "root_ty", "root_tz")):
         x[:, L.index(n)] = sh[:, k]
     e = euler_yxz(R)
@@ -201,7 +197,6 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
         # clicks has it (whose heading the clicks fix only loosely: narrow shoulders look like a
         # turned trunk), with the body's bone lengths; the image picks among them.
         pose &= ~torch.tensor([n in ROOT_ROTATION for n in L.names])
-        from ..ik import TRUNK
         clicks = {**(body_clicks or {}), **init.joints2d}
         sh = names.index(model.joint_names[0]) if model.joint_names[0] in names else None
         if sum(n in clicks for n in TRUNK) >= 3 and sh is not None:
