@@ -108,3 +108,23 @@ def test_unproject_inverts_project():
     cam = cam.to(dtype=torch.float64)
     uv, z = cam.project(pts)
     assert torch.allclose(cam.unproject(uv, z), pts, atol=1e-9)
+
+
+@pytest.mark.parametrize("world", ["y_down", "z_up", "y_up", "x_up"])
+def test_gravity_aligned_world_puts_up_along_minus_y(world):
+    """Whatever axis camera.json's world calls up, the aligned world has it along −y, the camera
+    and its projections unchanged; a y-down world is left as it is."""
+    base = Camera.look_at([1.0, -1.5, -3.0], [0.0, -0.9, 0.0], dtype=torch.float64)   # y down, looking down a little
+    Q0 = {"y_down": torch.eye(3), "z_up": torch.tensor([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),
+          "y_up": torch.tensor([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]]),
+          "x_up": torch.tensor([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])}[world].double()   # y-down world → this one
+    cam = Camera(base.K, base.R @ Q0.T, base.t, dtype=torch.float64)
+    aligned, Q = cam.gravity_aligned()
+    assert torch.allclose(Q.double() @ Q0, torch.eye(3, dtype=torch.float64))        # back to the y-down world
+    assert torch.allclose(aligned.R, base.R) and torch.allclose(aligned.t, base.t)
+    p = torch.randn(20, 3, dtype=torch.float64) + torch.tensor([0.0, -1.0, 0.0], dtype=torch.float64)
+    uv0, z0 = cam.project(p @ Q0.T)
+    uv1, z1 = aligned.project(p @ Q0.T @ Q.double().T)
+    assert torch.allclose(uv0, uv1) and torch.allclose(z0, z1)
+    if world == "y_down":
+        assert torch.equal(Q, torch.eye(3, dtype=Q.dtype))

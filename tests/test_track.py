@@ -1,6 +1,7 @@
 """The multiple-hypothesis tracker's parts, the initialisation, `track` and `evaluate`."""
 import json
 import math
+import shutil
 import subprocess
 import sys
 
@@ -410,3 +411,20 @@ def test_track_arm_from_body_clicks_cli(body_seq, tmp_path):
     r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(body_seq), "--out", str(bad), "--model", "arm",
                         "--pose-sigma", "-1", "--quiet"], capture_output=True, text=True)
     assert r.returncode == 2 and "--pose-sigma" in r.stderr and "Traceback" not in r.stderr and not bad.exists()
+
+
+def test_tracking_does_not_depend_on_the_world_convention(body_seq, tmp_path):
+    """The same frames with camera.json in a z-up world (as motion capture and many renderers
+    have it) track exactly as in the y-down one: the body model's upright is the world's up."""
+    from torchtrack.track.run import track_sequence
+    zup = tmp_path / "zup"
+    shutil.copytree(body_seq, zup)
+    cam = json.loads((zup / "camera.json").read_text())
+    Q0 = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])                  # y-down world point → z-up
+    cam["R"] = (np.array(cam["R"]) @ Q0.T).tolist()
+    (zup / "camera.json").write_text(json.dumps(cam))
+    a = track_sequence(body_seq, frames="0:2", iterations=2, progress=False)
+    b = track_sequence(zup, frames="0:2", iterations=2, progress=False)
+    assert np.abs(np.array(a["joints3d"]) - np.array(b["joints3d"])).max() < 2e-3
+    assert np.abs(np.array(a["joints2d"]) - np.array(b["joints2d"])).max() < 0.5
+    assert np.allclose(np.array(b["settings"]["world_rotation"]) @ Q0, np.eye(3))

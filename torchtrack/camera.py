@@ -77,6 +77,27 @@ class Camera:
         device = device or self.K.device
         return Camera(self.K, self.R, self.t, self.width, self.height, self.fps, dtype=dtype, device=device)
 
+    def gravity_aligned(self) -> tuple["Camera", torch.Tensor]:
+        """The same camera in a world whose y axis points down (the body model's convention: at
+        zero root pitch and roll it stands upright along world −y), and the rotation Q (3, 3)
+        from the given world to that one (p' = Q p; R' = R Qᵀ).
+
+        camera.json fixes no world convention (y down as here, y up, z up as in motion capture
+        and many renderers). The world axis nearest to the image's up direction (−y of the
+        camera, in world coordinates) is taken for up, so any axis-aligned world with a camera
+        within 45° of level works; Q is a signed permutation of the axes, the identity for a
+        y-down world. Images, projections and camera-frame coordinates do not change."""
+        up = self.R.T.double() @ torch.tensor([0.0, -1.0, 0.0], dtype=torch.float64, device=self.R.device)
+        k = int(up.abs().argmax())
+        s = 1.0 if float(up[k]) > 0 else -1.0
+        e = torch.eye(3, dtype=torch.float64, device=self.R.device)
+        ry = -s * e[k]                                    # internal y = −(the up axis)
+        rx = e[0] if k != 0 else e[1]
+        Q = torch.stack([rx, ry, torch.linalg.cross(rx, ry)])
+        cam = Camera(self.K, self.R.double() @ Q.T, self.t, self.width, self.height, self.fps,
+                     dtype=self.K.dtype, device=self.K.device)
+        return cam, Q.to(self.K.dtype)
+
     # ---------------------------------------------------------------- geometry
     def to_camera(self, points: torch.Tensor) -> torch.Tensor:
         """World points (..., 3) → camera coordinates (..., 3)."""

@@ -51,7 +51,7 @@ def _time_per_eval(seq, cache, seed, model: str = "human"):
     m = BodyModel(_model_for_timing(model, seq))
     if pool is None or pool.shape[1] != m.dim:
         pool = m.layout.vector(batch=1)
-    obj = Objective(m, s.camera, f, x_prev=pool[:1])
+    obj = Objective(m, s.camera.gravity_aligned()[0], f, x_prev=pool[:1])   # the world track uses
     g = torch.Generator().manual_seed(seed)
     t = {}
     for B in (16, 128):

@@ -9,6 +9,9 @@ write ``result.json`` (and an overlay video).
      "hypotheses": [{"cost": [k], "sigmas": [k x ns], "x": [k x D]}, ...]   every frame's pool
      "time_per_frame": [seconds, initialisation left out], "evaluations_per_frame": [hypotheses costed],
      "settings": {...}, "init": {...}, "init_seconds": s}
+
+The parameters' root pose is in the gravity-aligned world of ``Camera.gravity_aligned``:
+``settings["world_rotation"]`` Q maps camera.json's world to it (the identity for a y-down world).
 """
 from __future__ import annotations
 
@@ -116,7 +119,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
             raise InputError(f"invalid value {v!r}", None, opt)
     torch.manual_seed(seed)
     seq = Sequence(seq_path, video=video, camera=camera)
-    cam = seq.camera
+    # the model stands upright along world −y: track in that world, whatever camera.json's is
+    # (joints3d, joints2d are camera-frame and do not change; the parameters' root is in it)
+    cam, world_q = seq.camera.gravity_aligned()
     seq.frame(0)                                   # frames must match the camera before clicks are read
     from ..data.sequence import check_joint_names, load_init
     from ..model import JOINTS15
@@ -174,7 +179,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
                         "factor": cfg.factor, "iterations": cfg.iterations, "velocity": cfg.velocity, "seed": seed,
                         "frames": [rng.start, rng.stop], "robust": cost.robust, "pose_sigma": cost.pose_sigma,
-                        "flow_preset": flow_preset, "flow_refinement": flow_refinement, "dynamics": dynamics, "memory": memory, "jumps": jumps}}
+                        "flow_preset": flow_preset, "flow_refinement": flow_refinement, "dynamics": dynamics, "memory": memory, "jumps": jumps,
+                        "world_rotation": world_q.double().tolist()}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
     if particle:
