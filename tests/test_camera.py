@@ -128,3 +128,15 @@ def test_gravity_aligned_world_puts_up_along_minus_y(world):
     assert torch.allclose(uv0, uv1) and torch.allclose(z0, z1)
     if world == "y_down":
         assert torch.equal(Q, torch.eye(3, dtype=Q.dtype))
+
+
+def test_resized_camera_projects_to_the_resampled_pixels():
+    """Resampling the image by s moves a pixel centre u to s (u + ½) − ½ (pixel centres at integers)."""
+    cam = cam64()
+    small = cam.resized(320, 200)
+    p = torch.randn(10, 3, dtype=torch.float64) + torch.tensor([0.0, 0.0, 4.0], dtype=torch.float64)
+    uv, z = cam.project(p)
+    uv2, z2 = small.project(p)
+    s = torch.tensor([320 / 640, 200 / 480], dtype=torch.float64)
+    assert torch.allclose(uv2, s * (uv + 0.5) - 0.5) and torch.allclose(z2, z)
+    assert (small.width, small.height) == (320, 200)

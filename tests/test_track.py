@@ -5,6 +5,7 @@ import shutil
 import subprocess
 import sys
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -428,3 +429,25 @@ def test_tracking_does_not_depend_on_the_world_convention(body_seq, tmp_path):
     assert np.abs(np.array(a["joints3d"]) - np.array(b["joints3d"])).max() < 2e-3
     assert np.abs(np.array(a["joints2d"]) - np.array(b["joints2d"])).max() < 0.5
     assert np.allclose(np.array(b["settings"]["world_rotation"]) @ Q0, np.eye(3))
+
+
+def test_track_resampled_reports_full_size_pixels(body_seq, tmp_path):
+    """--max-size tracks a smaller copy of the frames; joints2d and the overlay are in the frames'
+    own pixels, and the clicks' frame-0 fit lands on the rendered joints there."""
+    out = tmp_path / "r.json"
+    r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(body_seq), "--out", str(out), "--frames", "0:2",
+                        "--max-size", "320", "--iterations", "2", "--quiet", "--overlay", str(tmp_path / "o.avi")],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    assert res["settings"]["work_size"] == [320, 240] and res["settings"]["max_size"] == 320
+    gt = json.loads((body_seq / "gt.json").read_text())
+    err = np.linalg.norm(np.array(res["joints2d"][0]) - np.array(gt["joints2d"][0]), axis=-1)
+    assert err.mean() < 4.0                                     # full-size pixels (clicks carry ±2 px noise)
+    cap = cv2.VideoCapture(str(tmp_path / "o.avi"))
+    ok, frame = cap.read()
+    assert ok and frame.shape[:2] == (480, 640)
+    r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(body_seq), "--out", str(tmp_path / "bad.json"),
+                        "--max-size", "-1", "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--max-size" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "bad.json").exists()

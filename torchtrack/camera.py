@@ -77,6 +77,17 @@ class Camera:
         device = device or self.K.device
         return Camera(self.K, self.R, self.t, self.width, self.height, self.fps, dtype=dtype, device=device)
 
+    def resized(self, width: int, height: int) -> "Camera":
+        """The same camera for the image resampled to width × height: K scaled per axis so that a
+        point projects to ``s (u + ½) − ½`` (pixel centres at integers), s = new / old size."""
+        sx, sy = width / self.width, height / self.height
+        K = self.K.double().clone()
+        K[0] = K[0] * sx
+        K[1] = K[1] * sy
+        K[0, 2] += 0.5 * sx - 0.5
+        K[1, 2] += 0.5 * sy - 0.5
+        return Camera(K, self.R, self.t, width, height, self.fps, dtype=self.K.dtype, device=self.K.device)
+
     def gravity_aligned(self) -> tuple["Camera", torch.Tensor]:
         """The same camera in a world whose y axis points down (the body model's convention: at
         zero root pitch and roll it stands upright along world −y), and the rotation Q (3, 3)

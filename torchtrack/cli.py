@@ -212,7 +212,7 @@ def cmd_track(args) -> int:
                          particles=args.particles, layers=args.layers, survival=args.survival,
                          diffusion=args.diffusion, samples=args.samples, css_scale=args.css_scale,
                          flow_preset=args.flow_preset, flow_refinement=args.flow_refinement, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps, pose_sigma=args.pose_sigma,
-                         pf_start=args.pf_start)
+                         pf_start=args.pf_start, max_size=args.max_size)
     write_result(res, args.out)
     t = res["time_per_frame"]
     print(json.dumps({"result": str(args.out), "model": res["model"], "frames": len(t),
@@ -380,6 +380,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--velocity", type=float, default=1.0,
                    help="constant-velocity prediction of each hypothesis by its lineage's last motion, times this (0: none, as in the paper)")
     p.add_argument("--frames", help="A:B, frames to track (default all)")
+    p.add_argument("--max-size", type=int, default=0,
+                   help="track frames whose longer side exceeds this many pixels resampled to it, e.g. 640: faster on "
+                        "large frames (joints2d and the overlay stay full size; 0, the default: full size)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--overlay", help="write the best hypothesis over each frame to this video (.mp4 or .avi)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -50,6 +50,12 @@ FLOW_DEFAULTS = {"arm": ("ultrafast", None), "human": ("medium", 0)}
 # (0.5 and 2 worse); the real NTU clip's drinking arm is followed further (by eye).
 POSE_DEFAULTS = {"arm": 0.3, "human": 1.0}
 
+# frames with a longer side above this are tracked resampled to it (``track_sequence(max_size=)``;
+# 0: at their own size). Off by default: on five motion-capture clips rendered at 1280x960, tracking
+# resampled to 640x480 was 1.8x faster but less accurate (mean MPJPE 93.6 -> 103.6 mm, 2D error
+# 11.0 -> 11.2 px; better on three, worse on two), and the real NTU clip's arm by eye worse.
+MAX_SIZE = 0
+
 
 def paper_defaults(name: str) -> dict:
     """The paper's k, ns, pf for a model name (arm models: the arm's; else the body's)."""
@@ -88,7 +94,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    particles: int | None = None, layers: int = 5, survival: float = 0.5, diffusion: float = 0.5,
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
                    flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float = 0.0, memory: float = 0.0, jumps: int = 0,
-                   pf_start: str = "best", pose_sigma: float | None = None) -> dict:
+                   pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -100,6 +106,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``pose_sigma``: σ (radians) of the cost's pull of the joint angles to the rest pose
     (``CostConfig.pose_sigma``; default ``POSE_DEFAULTS`` per model kind: 0.3 for an arm, 1 for a
     body; or ``cost``'s when ``cost`` is given).
+    ``max_size``: frames whose longer side exceeds this many pixels are tracked resampled to it
+    (the camera and clicks with them; ``joints2d`` and the overlay stay in the frames' own pixels;
+    0, the default: track at full size; see ``MAX_SIZE``).
     ``flow_preset`` / ``flow_refinement``: the DIS optical flow (``FLOW_DEFAULTS`` per model kind
     when the preset is not given: a body ``medium`` without variational refinement, an arm
     ``ultrafast``; a preset given alone keeps its own refinement)."""
@@ -113,7 +122,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--flow-preset", flow_preset in (None, "ultrafast", "fast", "medium"), flow_preset),
               ("--flow-refinement", flow_refinement is None or flow_refinement >= 0, flow_refinement),
               ("--pf-start", pf_start in ("best", "pool"), pf_start),
-              ("--pose-sigma", pose_sigma is None or pose_sigma >= 0, pose_sigma)]
+              ("--pose-sigma", pose_sigma is None or pose_sigma >= 0, pose_sigma),
+              ("--max-size", isinstance(max_size, int) and max_size >= 0, max_size)]
     for opt, ok, v in checks:
         if not ok or (isinstance(v, float) and v != v):
             raise InputError(f"invalid value {v!r}", None, opt)
@@ -127,6 +137,14 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     from ..model import JOINTS15
     init_path = Path(init) if init else seq.path / "init.json"
     ini = load_init(init_path, None, cam)
+    # the working size: frames larger than max_size are tracked resampled (faster; the cost's pixel
+    # parameters, the edge window, σ's, the z-buffer, were chosen on frames of 640 × 480)
+    s = min(1.0, max_size / max(cam.width, cam.height)) if max_size else 1.0
+    size = (max(1, round(cam.width * s)), max(1, round(cam.height * s)))
+    cam_full, cam = cam, (cam.resized(*size) if s < 1 else cam)
+    if s < 1:
+        sx, sy = size[0] / cam_full.width, size[1] / cam_full.height
+        ini.joints2d = {k: [sx * (u + 0.5) - 0.5, sy * (v + 0.5) - 0.5] for k, (u, v) in ini.joints2d.items()}
     name = choose_model(model, ini)
     m = BodyModel(name)
     kind = "arm" if name.startswith("arm") else "human"     # the paper's k, ns, pf, the flow, the free columns
@@ -180,7 +198,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "factor": cfg.factor, "iterations": cfg.iterations, "velocity": cfg.velocity, "seed": seed,
                         "frames": [rng.start, rng.stop], "robust": cost.robust, "pose_sigma": cost.pose_sigma,
                         "flow_preset": flow_preset, "flow_refinement": flow_refinement, "dynamics": dynamics, "memory": memory, "jumps": jumps,
-                        "world_rotation": world_q.double().tolist()}}
+                        "world_rotation": world_q.double().tolist(),
+                        "max_size": max_size, "work_size": list(size)}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
     if particle:
@@ -191,10 +210,11 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     out["evaluations_per_frame"] = []
     writer = None
     prev_img, pool, prev_pool, last, velocity, pool_score = None, None, None, None, None, None
-    camd = cam.to(dtype=m.dtype)
+    camd = cam_full.to(dtype=m.dtype)             # the output's pixels: the frames' own
     with Progress(len(rng), f"track ({method}, k={cfg.hypotheses})", enabled=progress) as bar:
-        for t, img in zip(rng, seq.frames(rng.start, rng.stop)):
+        for t, full in zip(rng, seq.frames(rng.start, rng.stop)):
             t0 = time.perf_counter()
+            img = full if s == 1 else cv2.resize(full, size, interpolation=cv2.INTER_AREA)
             feats = compute_features(img, prev_img, fcfg)
             if pool is None:
                 ti = time.perf_counter()
@@ -247,7 +267,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
             out["time_per_frame"].append(round(time.perf_counter() - t0, 4))
             if overlay:
                 from ..viz import draw_overlay
-                frame = draw_overlay(img, m, camd, best, f"frame {t}  cost {float(r.cost[r.best]):.4f}")
+                frame = draw_overlay(full, m, camd, best, f"frame {t}  cost {float(r.cost[r.best]):.4f}")
                 if writer is None:
                     writer = _video_writer(overlay, cam.fps, frame.shape[1], frame.shape[0])
                 writer.write(frame)
