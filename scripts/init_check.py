@@ -1,0 +1,64 @@
+#!/usr/bin/env python
+"""How far in 3D is the initialisation from the truth? Prints one JSON object.
+
+    python scripts/init_check.py --out DIR [--set body15] [--pose-prior 0.3] [--proportion-prior 0.2]
+
+Makes (once, under DIR/seq, as ``scripts/track_set.py`` does) the body sequences of
+``track_set``'s ``ten`` and ``heldout`` sets, runs ``initialize_from_clicks`` on each first frame
+(k = 7) and reports, per sequence and as means: the root-relative MPJPE (mm) of the initial
+estimate (the pool's first hypothesis) on frame 0, the least MPJPE of any pool member (what a
+perfect choice among them would give), and the 2D joint error (px). Session 7 found that the
+tracked sequences' MPJPE is mostly this frame-0 error (README, "Tracking").
+"""
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from track_set import SETS, make  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", required=True, help="folder for the sequences (made once, reused)")
+    ap.add_argument("--pose-prior", type=float, default=None, help="InitConfig.pose_prior (rad; default 0.3)")
+    ap.add_argument("--proportion-prior", type=float, default=None,
+                    help="InitConfig.proportion_prior (relative; default 0.2)")
+    ap.add_argument("--frames", type=int, default=40, help="frames of the sequences it makes")
+    args = ap.parse_args()
+    from torchtrack import BodyModel
+    from torchtrack.data.sequence import Sequence, load_init
+    from torchtrack.image import compute_features
+    from torchtrack.track.initialize import InitConfig, initialize_from_clicks
+    cfg = InitConfig(pose_prior=args.pose_prior, proportion_prior=args.proportion_prior)
+    names = [n for n in SETS["ten"] + SETS["heldout"] if not n.startswith("arm")]
+    rows = {}
+    for name in names:
+        path = make(name, Path(args.out) / "seq", args.frames)
+        seq = Sequence(path)
+        cam = seq.camera.gravity_aligned()[0]
+        m = BodyModel("human")
+        ini = load_init(path / "init.json", m.joint_names, cam)
+        gt = seq.gt()
+        order = [gt.joints.index(n) for n in m.joint_names]
+        G = torch.tensor(gt.joints3d[0][order])
+        pool, _ = initialize_from_clicks(m, cam, compute_features(seq.frame(0)), ini, k=7, config=cfg)
+        J = cam.to_camera(m.joints(pool)).double()
+        e3 = ((J - J[:, :1]) - (G - G[:1])[None]).norm(dim=-1).mean(-1) * 1000
+        uv, _ = cam.project(m.joints(pool[:1]))
+        e2 = np.linalg.norm(uv[0].double().numpy() - gt.joints2d[0][order], axis=-1).mean()
+        rows[name] = {"mpjpe_mm": round(float(e3[0]), 1), "best_in_pool_mm": round(float(e3.min()), 1),
+                      "error_2d_px": round(float(e2), 2)}
+        print(f"{name:12s} {rows[name]['mpjpe_mm']:7.1f} mm (pool best {rows[name]['best_in_pool_mm']:6.1f})",
+              file=sys.stderr, flush=True)
+    mean = {k: round(float(np.mean([r[k] for r in rows.values()])), 2) for k in next(iter(rows.values()))}
+    print(json.dumps({"pose_prior": args.pose_prior, "proportion_prior": args.proportion_prior,
+                      "sequences": rows, "mean": mean}))
+
+
+if __name__ == "__main__":
+    main()
