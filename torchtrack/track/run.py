@@ -53,7 +53,7 @@ POSE_DEFAULTS = {"arm": 0.3, "human": 1.0}
 # frames with a longer side above this are tracked resampled to it (``track_sequence(max_size=)``;
 # 0: at their own size). Off by default: on five motion-capture clips rendered at 1280x960, tracking
 # resampled to 640x480 was 1.8x faster but less accurate (mean MPJPE 93.6 -> 103.6 mm, 2D error
-# 11.0 -> 11.2 px; better on three, worse on two), and the real NTU clip's arm by eye worse.
+# 11.0 -> 11.2 px; better on two, worse on three), and the real NTU clip's arm by eye worse.
 MAX_SIZE = 0
 
 
