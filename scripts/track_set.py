@@ -10,7 +10,9 @@ Makes (once, under DIR/seq) the sequences of the chosen set with `torchtrack syn
 `track_sequence` (mht unless ``--set-kw method='"single"'``; keyword values are Python literals),
 scores it with `evaluate`, and prints one JSON object: per sequence MPJPE (mm), 2D error (px),
 the share of frames under 5 px and frames/s, and the means over the body sequences and over the arm
-sequences. The sets: ``ten`` (the comparison's four, the two §6 experiments, Bandai punch,
+sequences; also ``best_in_pool_mm``, the MPJPE of the pool's member nearest the truth on each frame
+(what a perfect choice among the hypotheses would give: how much the choice, rather than the pool,
+loses), and with ``--keep`` each result.json under DIR/result. The sets: ``ten`` (the comparison's four, the two §6 experiments, Bandai punch,
 raise-both-hands and bow, FAIR jumping), ``heldout`` (Bandai kick, walk-turn-left and
 wave-right-hand, CMU jumping jacks, martial 04 and 16_15), ``arms`` (the arm experiment with seeds
 0-3), ``mocap_arms`` (nine of the body sequences, each tracked with ``--model arm`` on the arm
@@ -54,6 +56,25 @@ SETS["mocap_arms"] = [f"{n}:arm" for n in ("bwave", "punch", "raise", "wave_fair
 SETS["all"] = list(dict.fromkeys(SETS["ten"] + SETS["heldout"] + SETS["arms"]))
 
 
+def best_in_pool(res: dict, seq: Path) -> float:
+    """Mean over frames of the least root-relative MPJPE (mm) of any hypothesis in the frame's pool."""
+    import torch
+
+    from torchtrack import BodyModel, Camera
+    from torchtrack.data.sequence import load_gt
+    gt = load_gt(seq / "gt.json")
+    m = BodyModel(res["model"])
+    cam = Camera.load(seq / "camera.json").gravity_aligned()[0]          # the world track works in
+    order = [gt.joints.index(n) for n in m.joint_names]
+    G = torch.tensor(gt.joints3d, dtype=torch.float64)[:, order]
+    errs = []
+    for t, h in zip(res["frames"], res["hypotheses"]):
+        J = cam.to_camera(m.joints(torch.tensor(h["x"], dtype=m.dtype))).double()
+        e = ((J - J[:, :1]) - (G[t] - G[t, :1])[None]).norm(dim=-1).mean(-1)
+        errs.append(float(e.min()) * 1000)
+    return round(float(np.mean(errs)), 2)
+
+
 def make(name: str, out: Path, frames: int) -> Path:
     seq = out / name
     if (seq / "gt.json").is_file():
@@ -77,6 +98,7 @@ def main():
     ap.add_argument("--out", required=True, help="folder for the sequences (made once, reused)")
     ap.add_argument("--set", default="ten", choices=sorted(SETS))
     ap.add_argument("--frames", type=int, default=40)
+    ap.add_argument("--keep", action="store_true", help="write each result.json under DIR/result")
     ap.add_argument("--set-kw", action="append", default=[], metavar="KEY=VALUE",
                     help="a track_sequence keyword (VALUE a Python literal), repeatable")
     args = ap.parse_args()
@@ -105,14 +127,19 @@ def main():
         ev = evaluate(res, load_gt(seq / "gt.json"))
         t = res["time_per_frame"]
         rows[name] = {"mpjpe_mm": ev["mpjpe_mm"], "error_2d_px": ev["error_2d_px"],
-                      "frames_under_5px": ev["frames_under_5px"], "frames_per_second": round(len(t) / sum(t), 2)}
+                      "frames_under_5px": ev["frames_under_5px"], "frames_per_second": round(len(t) / sum(t), 2),
+                      "best_in_pool_mm": best_in_pool(res, seq)}
+        if args.keep:
+            from torchtrack.track.run import write_result
+            (Path(args.out) / "result").mkdir(parents=True, exist_ok=True)
+            write_result(res, Path(args.out) / "result" / f"{name.replace(':', '_')}.json")
         print(f"{name:12s} {ev['mpjpe_mm']:7.1f} mm {ev['error_2d_px']:6.2f} px", file=sys.stderr, flush=True)
     summary = {"set": args.set, "settings": {k: repr(v) for k, v in kw.items()}, "sequences": rows}
     is_arm = {n: n.startswith("arm") or n.endswith(":arm") for n in rows}
     for kind, names in (("body", [n for n in rows if not is_arm[n]]), ("arm", [n for n in rows if is_arm[n]])):
         if names:
             summary[f"mean_{kind}"] = {k: round(sum(rows[n][k] for n in names) / len(names), 3)
-                                       for k in ("mpjpe_mm", "error_2d_px", "frames_under_5px")}
+                                       for k in ("mpjpe_mm", "error_2d_px", "frames_under_5px", "best_in_pool_mm")}
     print(json.dumps(summary))
 
 
