@@ -140,3 +140,18 @@ def test_resized_camera_projects_to_the_resampled_pixels():
     s = torch.tensor([320 / 640, 200 / 480], dtype=torch.float64)
     assert torch.allclose(uv2, s * (uv + 0.5) - 0.5) and torch.allclose(z2, z)
     assert (small.width, small.height) == (320, 200)
+
+
+def test_gravity_aligned_keeps_a_steep_camera_in_a_y_down_world():
+    """A camera looking down by 55° in torchtrack's y-down world (the image's up is nearer to the
+    horizontal than to the vertical) keeps its world; in a z-up world it does not, and the 45°
+    rule applies there."""
+    a = math.radians(55)
+    eye = torch.tensor([0.0, -3.0 * math.tan(a), -3.0])           # above (y down) and in front
+    cam = Camera.look_at(eye.tolist(), [0.0, 0.0, 0.0], dtype=torch.float64)
+    aligned, Q = cam.gravity_aligned()
+    assert torch.equal(Q, torch.eye(3, dtype=Q.dtype)) and torch.allclose(aligned.R, cam.R)
+    level = Camera.look_at([0.5, -1.0, -3.0], [0.0, -0.9, 0.0], dtype=torch.float64)
+    Q0 = torch.tensor([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]], dtype=torch.float64)   # y-down → z-up
+    _, Q = Camera(level.K, level.R @ Q0.T, level.t, dtype=torch.float64).gravity_aligned()
+    assert torch.allclose(Q.double() @ Q0, torch.eye(3, dtype=torch.float64))

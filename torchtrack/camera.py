@@ -94,13 +94,17 @@ class Camera:
         from the given world to that one (p' = Q p; R' = R Qᵀ).
 
         camera.json fixes no world convention (y down as here, y up, z up as in motion capture
-        and many renderers). The world axis nearest to the image's up direction (−y of the
-        camera, in world coordinates) is taken for up, so any axis-aligned world with a camera
-        within 45° of level works; Q is a signed permutation of the axes, the identity for a
-        y-down world. Images, projections and camera-frame coordinates do not change."""
+        and many renderers). A world whose −y is within 60° of the image's up direction (−y of
+        the camera, in world coordinates) is taken as y down (Q the identity: a camera looking
+        down or up by up to 60° in torchtrack's own convention); otherwise the world axis nearest
+        to the image's up is taken for up, so any axis-aligned world with a camera within 45°
+        of level works. Q is a signed permutation of the axes. Images, projections and
+        camera-frame coordinates do not change."""
         up = self.R.T.double() @ torch.tensor([0.0, -1.0, 0.0], dtype=torch.float64, device=self.R.device)
         k = int(up.abs().argmax())
         s = 1.0 if float(up[k]) > 0 else -1.0
+        if float(up[1]) < -0.5:                           # y down already
+            k, s = 1, -1.0
         e = torch.eye(3, dtype=torch.float64, device=self.R.device)
         ry = -s * e[k]                                    # internal y = −(the up axis)
         rx = e[0] if k != 0 else e[1]
