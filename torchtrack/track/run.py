@@ -139,10 +139,10 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ini = load_init(init_path, None, cam)
     # the working size: frames larger than max_size are tracked resampled (faster; the cost's pixel
     # parameters, the edge window, σ's, the z-buffer, were chosen on frames of 640 × 480)
-    s = min(1.0, max_size / max(cam.width, cam.height)) if max_size else 1.0
-    size = (max(1, round(cam.width * s)), max(1, round(cam.height * s)))
-    cam_full, cam = cam, (cam.resized(*size) if s < 1 else cam)
-    if s < 1:
+    work = min(1.0, max_size / max(cam.width, cam.height)) if max_size else 1.0
+    size = (max(1, round(cam.width * work)), max(1, round(cam.height * work)))
+    cam_full, cam = cam, (cam.resized(*size) if work < 1 else cam)
+    if work < 1:
         sx, sy = size[0] / cam_full.width, size[1] / cam_full.height
         ini.joints2d = {k: [sx * (u + 0.5) - 0.5, sy * (v + 0.5) - 0.5] for k, (u, v) in ini.joints2d.items()}
     name = choose_model(model, ini)
@@ -214,7 +214,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     with Progress(len(rng), f"track ({method}, k={cfg.hypotheses})", enabled=progress) as bar:
         for t, full in zip(rng, seq.frames(rng.start, rng.stop)):
             t0 = time.perf_counter()
-            img = full if s == 1 else cv2.resize(full, size, interpolation=cv2.INTER_AREA)
+            img = full if work == 1 else cv2.resize(full, size, interpolation=cv2.INTER_AREA)
             feats = compute_features(img, prev_img, fcfg)
             if pool is None:
                 ti = time.perf_counter()
