@@ -53,6 +53,20 @@ def test_video_sequence(tmp_path, seq):
     assert np.abs(frames[1].astype(float) - Sequence(seq).frame(1).astype(float)).mean() < 8
 
 
+def test_unpadded_frame_names_come_in_frame_order(tmp_path, seq):
+    """frames/frame_1.png ... frame_12.png (no zero padding, as many renderers write them) are read
+    in numeric order, not as text sorts them (frame_1, frame_10, frame_11, frame_12, frame_2, ...)."""
+    out = tmp_path / "unpadded"
+    (out / "frames").mkdir(parents=True)
+    (out / "camera.json").write_text((seq / "camera.json").read_text())
+    for i in range(1, 13):
+        img = np.zeros((120, 160, 3), np.uint8)
+        img[:, :, 1] = 10 * i                                       # the frame's number in its pixels
+        cv2.imwrite(str(out / "frames" / f"frame_{i}.png"), img)
+    s = Sequence(out)
+    assert [int(f[0, 0, 1]) // 10 for f in s.frames()] == list(range(1, 13))
+
+
 def test_frame_size_must_match_camera(tmp_path, seq):
     bad = tmp_path / "bad"
     import shutil

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -140,9 +141,16 @@ def find_video(seq: Path) -> Path | None:
     return vids[0] if vids else None
 
 
+def _natural_key(p: Path):
+    """Sort key of a file name with its digit runs compared as numbers (frame_2 before frame_10)."""
+    return [(0, int(t), "") if t.isdigit() else (1, 0, t) for t in re.split(r"(\d+)", p.name) if t]
+
+
 def frame_files(seq: Path) -> list[Path]:
+    """SEQ/frames' images in frame order: names compared with their numbers as numbers, so that
+    unpadded names (frame_2.png, frame_10.png) come in order as zero-padded ones do."""
     d = seq / "frames"
-    return sorted(p for p in d.iterdir() if p.suffix.lower() in IMAGE_EXT) if d.is_dir() else []
+    return sorted((p for p in d.iterdir() if p.suffix.lower() in IMAGE_EXT), key=_natural_key) if d.is_dir() else []
 
 
 class Sequence:
