@@ -424,11 +424,12 @@ def test_tracking_does_not_depend_on_the_world_convention(body_seq, tmp_path):
     Q0 = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])                  # y-down world point → z-up
     cam["R"] = (np.array(cam["R"]) @ Q0.T).tolist()
     (zup / "camera.json").write_text(json.dumps(cam))
-    a = track_sequence(body_seq, frames="0:2", iterations=2, progress=False)
-    b = track_sequence(zup, frames="0:2", iterations=2, progress=False)
-    assert np.abs(np.array(a["joints3d"]) - np.array(b["joints3d"])).max() < 2e-3
-    assert np.abs(np.array(a["joints2d"]) - np.array(b["joints2d"])).max() < 0.5
-    assert np.allclose(np.array(b["settings"]["world_rotation"]) @ Q0, np.eye(3))
+    for model in ("human", "arm"):                  # an arm's torso is held upright: also the world's
+        a = track_sequence(body_seq, model=model, frames="0:2", iterations=2, progress=False)
+        b = track_sequence(zup, model=model, frames="0:2", iterations=2, progress=False)
+        assert np.abs(np.array(a["joints3d"]) - np.array(b["joints3d"])).max() < 2e-3, model
+        assert np.abs(np.array(a["joints2d"]) - np.array(b["joints2d"])).max() < 0.5, model
+        assert np.allclose(np.array(b["settings"]["world_rotation"]) @ Q0, np.eye(3))
 
 
 def test_track_resampled_reports_full_size_pixels(body_seq, tmp_path):
