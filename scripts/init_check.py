@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """How far in 3D is the initialisation from the truth? Prints one JSON object.
 
-    python scripts/init_check.py --out DIR [--set body15] [--pose-prior 0.3] [--proportion-prior 0.2]
+    python scripts/init_check.py --out DIR [--pose-prior 0.3] [--proportion-prior 0.2] [--frames 40]
 
 Makes (once, under DIR/seq, as ``scripts/track_set.py`` does) the body sequences of
 ``track_set``'s ``ten`` and ``heldout`` sets, runs ``initialize_from_clicks`` on each first frame
@@ -16,10 +16,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from track_set import SETS, make  # noqa: E402
+from track_set import SETS, make, pool_mpjpe  # noqa: E402
 
 
 def main():
@@ -44,13 +43,11 @@ def main():
         m = BodyModel("human")
         ini = load_init(path / "init.json", m.joint_names, cam)
         gt = seq.gt()
-        order = [gt.joints.index(n) for n in m.joint_names]
-        G = torch.tensor(gt.joints3d[0][order])
         pool, _ = initialize_from_clicks(m, cam, compute_features(seq.frame(0)), ini, k=7, config=cfg)
-        J = cam.to_camera(m.joints(pool)).double()
-        e3 = ((J - J[:, :1]) - (G - G[:1])[None]).norm(dim=-1).mean(-1) * 1000
+        e3 = pool_mpjpe(m, cam, pool, gt, 0)
         uv, _ = cam.project(m.joints(pool[:1]))
-        e2 = np.linalg.norm(uv[0].double().numpy() - gt.joints2d[0][order], axis=-1).mean()
+        e2 = np.linalg.norm(uv[0].double().numpy() - gt.joints2d[0][[gt.joints.index(n) for n in m.joint_names]],
+                            axis=-1).mean()
         rows[name] = {"mpjpe_mm": round(float(e3[0]), 1), "best_in_pool_mm": round(float(e3.min()), 1),
                       "error_2d_px": round(float(e2), 2)}
         print(f"{name:12s} {rows[name]['mpjpe_mm']:7.1f} mm (pool best {rows[name]['best_in_pool_mm']:6.1f})",

@@ -56,6 +56,15 @@ SETS["mocap_arms"] = [f"{n}:arm" for n in ("bwave", "punch", "raise", "wave_fair
 SETS["all"] = list(dict.fromkeys(SETS["ten"] + SETS["heldout"] + SETS["arms"]))
 
 
+def pool_mpjpe(model, camera, x, gt, t: int):
+    """(B,) root-relative MPJPE (mm; root: the model's first joint) of poses x (B, D), in the world
+    of ``camera``, against frame t of the ground truth ``gt`` (``load_gt``)."""
+    import torch
+    G = torch.tensor(gt.joints3d[t][[gt.joints.index(n) for n in model.joint_names]], dtype=torch.float64)
+    J = camera.to_camera(model.joints(x)).double()
+    return ((J - J[:, :1]) - (G - G[:1])[None]).norm(dim=-1).mean(-1) * 1000
+
+
 def best_in_pool(res: dict, seq: Path) -> float:
     """Mean over frames of the least root-relative MPJPE (mm) of any hypothesis in the frame's pool."""
     import torch
@@ -65,13 +74,8 @@ def best_in_pool(res: dict, seq: Path) -> float:
     gt = load_gt(seq / "gt.json")
     m = BodyModel(res["model"])
     cam = Camera.load(seq / "camera.json").gravity_aligned()[0]          # the world track works in
-    order = [gt.joints.index(n) for n in m.joint_names]
-    G = torch.tensor(gt.joints3d, dtype=torch.float64)[:, order]
-    errs = []
-    for t, h in zip(res["frames"], res["hypotheses"]):
-        J = cam.to_camera(m.joints(torch.tensor(h["x"], dtype=m.dtype))).double()
-        e = ((J - J[:, :1]) - (G[t] - G[t, :1])[None]).norm(dim=-1).mean(-1)
-        errs.append(float(e.min()) * 1000)
+    errs = [float(pool_mpjpe(m, cam, torch.tensor(h["x"], dtype=m.dtype), gt, t).min())
+            for t, h in zip(res["frames"], res["hypotheses"])]
     return round(float(np.mean(errs)), 2)
 
 

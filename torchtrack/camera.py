@@ -88,6 +88,15 @@ class Camera:
         K[1, 2] += 0.5 * sy - 0.5
         return Camera(K, self.R, self.t, width, height, self.fps, dtype=self.K.dtype, device=self.K.device)
 
+    def resample_pixels(self, uv, width: int, height: int):
+        """Pixel coordinates (u, v) of this camera's image → those of the image resampled to width ×
+        height (as ``resized``): ``s (u + ½) − ½`` per axis. uv: a pair or a (..., 2) tensor."""
+        sx, sy = width / self.width, height / self.height
+        if isinstance(uv, torch.Tensor):
+            return (uv + 0.5) * uv.new_tensor([sx, sy]) - 0.5
+        u, v = uv
+        return [sx * (u + 0.5) - 0.5, sy * (v + 0.5) - 0.5]
+
     def gravity_aligned(self) -> tuple["Camera", torch.Tensor]:
         """The same camera in a world whose y axis points down (the body model's convention: at
         zero root pitch and roll it stands upright along world −y), and the rotation Q (3, 3)
@@ -101,10 +110,11 @@ class Camera:
         of level works. Q is a signed permutation of the axes. Images, projections and
         camera-frame coordinates do not change."""
         up = self.R.T.double() @ torch.tensor([0.0, -1.0, 0.0], dtype=torch.float64, device=self.R.device)
-        k = int(up.abs().argmax())
-        s = 1.0 if float(up[k]) > 0 else -1.0
         if float(up[1]) < -0.5:                           # y down already
             k, s = 1, -1.0
+        else:
+            k = int(up.abs().argmax())
+            s = 1.0 if float(up[k]) > 0 else -1.0
         e = torch.eye(3, dtype=torch.float64, device=self.R.device)
         ry = -s * e[k]                                    # internal y = −(the up axis)
         rx = e[0] if k != 0 else e[1]

@@ -143,8 +143,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     size = (max(1, round(cam.width * work)), max(1, round(cam.height * work)))
     cam_full, cam = cam, (cam.resized(*size) if work < 1 else cam)
     if work < 1:
-        sx, sy = size[0] / cam_full.width, size[1] / cam_full.height
-        ini.joints2d = {k: [sx * (u + 0.5) - 0.5, sy * (v + 0.5) - 0.5] for k, (u, v) in ini.joints2d.items()}
+        ini.joints2d = {k: cam_full.resample_pixels(uv, *size) for k, uv in ini.joints2d.items()}
     name = choose_model(model, ini)
     m = BodyModel(name)
     kind = "arm" if name.startswith("arm") else "human"     # the paper's k, ns, pf, the flow, the free columns
