@@ -180,3 +180,23 @@ def test_inside_neighbours_matches_reference(name, human64, arm64):
     full = _inside_reference(m, x, st, torch.tensor([a for a, _ in allp]), torch.tensor([b for _, b in allp]))
     assert near.sum() > 20 and (full & ~near).any()      # some buried nodes lie outside the near pairs
     assert torch.equal(got, near) and not (got & ~full).any()
+
+
+@pytest.mark.parametrize("name", ["human", "arm"])
+def test_tree_kinematics_matches_pytorch_kinematics(name, human64, arm64):
+    """The pointer-doubling forward kinematics gives pytorch-kinematics' frames, and their
+    forward- and reverse-mode derivatives, for joint values inside and far outside the limits."""
+    m = human64 if name == "human" else arm64
+    g = torch.Generator().manual_seed(3)
+    q = (torch.rand(6, len(m._pk_cols), generator=g, dtype=torch.float64) - 0.5) * 6
+    ref = m.chain.forward_kinematics_tensor(q, analytical_grad=False)
+    assert len(m._fk.rounds) <= 5 and torch.allclose(m._fk(q), ref, atol=1e-12)
+    z = torch.zeros_like(q[:2])
+    J = torch.func.jacfwd(lambda d: m._fk(q[:2] + d))(z)
+    Jr = torch.func.jacfwd(lambda d: m.chain.forward_kinematics_tensor(q[:2] + d, analytical_grad=False))(z)
+    assert torch.allclose(J, Jr, atol=1e-10)
+    w = torch.randn(ref.shape, generator=g, dtype=torch.float64)
+    a, b = q.clone().requires_grad_(), q.clone().requires_grad_()
+    (m._fk(a) * w).sum().backward()
+    (m.chain.forward_kinematics_tensor(b, analytical_grad=False) * w).sum().backward()
+    assert torch.allclose(a.grad, b.grad, atol=1e-10)

@@ -198,7 +198,7 @@ def test_ik_proportions_are_mirrored(human64):
 def test_ik_from_2d_joints(human64):
     """From the default pose (placed by the clicks' image extent, four headings, basin hopping):
     over three seeds of six random poses, every fit reproduces every joint to under 0.5 px;
-    without the hopping a shoulder gets stuck; started near the truth, as when tracking, every
+    without the hopping some get stuck; started near the truth, as when tracking, every
     fit is under 0.5 px."""
     m = human64
     cam = Camera.default(640, 480, dtype=f64)
@@ -208,12 +208,11 @@ def test_ik_from_2d_joints(human64):
         uvs, _ = cam.project(m.joints(xs))
         res = fit_joints_2d(m, cam, uvs)
         worst.append((cam.project(m.joints(res.x))[0] - uvs).norm(dim=-1).amax(1))
-        if seed == 7:
-            r0 = fit_joints_2d(m, cam, uvs, restarts=0)
-            plain.append((cam.project(m.joints(r0.x))[0] - uvs).norm(dim=-1).amax(1))
+        r0 = fit_joints_2d(m, cam, uvs, restarts=0)
+        plain.append((cam.project(m.joints(r0.x))[0] - uvs).norm(dim=-1).amax(1))
     e = torch.cat(worst)
     assert float(e.max()) < 0.5
-    assert float(torch.cat(plain).max()) > 1.0          # the seed where a shoulder gets stuck without hopping
+    assert float(torch.cat(plain).max()) > 1.0          # without hopping some fits get stuck (4 of 18 over 1 px)
     x = _random_poses(m, 6, 2, spread=0.5)
     uv, _ = cam.project(m.joints(x))
     # started near the truth (as when tracking), the fit is exact

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from torchtrack import BodyModel, Camera
+from torchtrack import BodyModel, Camera, InputError
 from torchtrack.data.sequence import GroundTruth
 from torchtrack.eval.metrics import evaluate, procrustes_align
 from torchtrack.track import depth_flips, initialize_from_clicks, prune, uncertain_directions
@@ -267,6 +267,26 @@ def test_track_missing_frames_and_empty_video(tmp_path, body_seq):
     r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(body_seq), "--out", str(tmp_path / "r.json"),
                         "--model", "arm", "--init", str(tmp_path / "arm_init.json")], capture_output=True, text=True)
     assert r.returncode == 2 and "needs clicks of a shoulder, an elbow and a wrist" in r.stderr
+
+
+def test_background_descriptors_change_nothing(body_seq, tmp_path):
+    """The next frame's descriptors computed in a background thread (the arm's default) track
+    exactly as computed in turn, and leave torch's thread count as it was; a frame of the wrong
+    size met in the background thread is the same one clear error."""
+    from torchtrack.track.run import track_sequence
+    threads = torch.get_num_threads()
+    a = track_sequence(body_seq, model="arm", frames="0:4", iterations=2, progress=False)
+    b = track_sequence(body_seq, model="arm", frames="0:4", iterations=2, progress=False, pipeline=False)
+    assert a["settings"]["pipeline"] and not b["settings"]["pipeline"]
+    assert np.array_equal(np.array(a["joints3d"]), np.array(b["joints3d"]))
+    assert torch.get_num_threads() == threads
+    seq = tmp_path / "seq"
+    shutil.copytree(body_seq, seq)
+    frames = sorted((seq / "frames").iterdir())
+    cv2.imwrite(str(frames[2]), np.zeros((100, 100, 3), np.uint8))
+    with pytest.raises(InputError, match="100x100"):
+        track_sequence(seq, model="arm", frames="0:4", iterations=2, progress=False, pipeline=True)
+    assert torch.get_num_threads() == threads
 
 
 def test_headings_compare_modulo_a_full_turn():

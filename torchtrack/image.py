@@ -92,6 +92,7 @@ class FrameFeatures:
     flow_fw: torch.Tensor | None = None
     flow_bw: torch.Tensor | None = None
     config: FeatureConfig = field(default_factory=FeatureConfig)
+    _stacks: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def size(self) -> tuple[int, int]:
@@ -107,13 +108,27 @@ class FrameFeatures:
     def has_flow(self) -> bool:
         return self.flow_fw is not None
 
+    # the stacks the cost samples: made once per frame (``prepare``), read by every Objective
+    COST_STACKS = (("gx", "gy", "motion_boundary"), ("flow_fw",), ("flow_bw",))
+
     def stack(self, names) -> torch.Tensor:
-        """(1, C, H, W) of the named maps (``flow_fw`` counts as two channels)."""
-        chans = []
-        for n in names:
-            m = getattr(self, n)
-            chans.extend([m[..., 0], m[..., 1]] if m.ndim == 3 else [m])
-        return torch.stack(chans).unsqueeze(0)
+        """(1, C, H, W) of the named maps (``flow_fw`` counts as two channels), kept: the maps
+        do not change (treat the result as read-only)."""
+        key = tuple(names)
+        if key not in self._stacks:
+            chans = []
+            for n in key:
+                m = getattr(self, n)
+                chans.extend([m[..., 0], m[..., 1]] if m.ndim == 3 else [m])
+            self._stacks[key] = torch.stack(chans).unsqueeze(0)
+        return self._stacks[key]
+
+    def prepare(self) -> "FrameFeatures":
+        """Make the stacks the cost reads now (``track`` does it in its background thread)."""
+        for names in self.COST_STACKS:
+            if all(getattr(self, n) is not None for n in names):
+                self.stack(names)
+        return self
 
     def flow_consistency(self, uv_prev: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Where previous-frame points uv_prev (..., 2) move, and how reliably.
@@ -224,10 +239,14 @@ def flow_maps(image: np.ndarray, prev: np.ndarray | None = None, config: Feature
 
 
 def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
-                     config: FeatureConfig | None = None) -> FrameFeatures:
-    """Descriptors of ``image`` (BGR or grey uint8 (H, W[, 3])), with flow from ``prev`` if given."""
+                     config: FeatureConfig | None = None, maps: dict | None = None) -> FrameFeatures:
+    """Descriptors of ``image`` (BGR or grey uint8 (H, W[, 3])), with flow from ``prev`` if given.
+
+    ``maps``: ``flow_maps(image, prev, config)`` if already computed (``track`` computes the next
+    frame's in a background thread while this one is tracked); ``image`` and ``prev`` are then
+    not read."""
     cfg = config or FeatureConfig()
-    maps = flow_maps(image, prev, cfg)
+    maps = flow_maps(image, prev, cfg) if maps is None else maps
     grey = maps["grey"]
     H, W = grey.shape
     kw = dict(device=cfg.device, dtype=cfg.dtype)

@@ -37,6 +37,72 @@ _ALIGN = {"up": [[1, 0, 0], [0, 0, 1], [0, -1, 0]],
           "forward": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}
 
 
+class TreeKinematics:
+    """Forward kinematics of a pytorch-kinematics chain in a fixed, small number of tensor operations.
+
+    pytorch-kinematics composes the world transforms level by level of the tree (``_fk_impl``: one
+    gather, matmul and scatter per level, 18 levels for the arm, 23 for the body, about 190 tensor
+    operations per call); at the pool sizes of tracking (B = 3–50) that dispatch is the cost. Here
+    every frame's local transform ``static_offset @ joint(q)`` is built at once (Rodrigues for the
+    revolute joints, a translation for the prismatic ones), and the world transforms by pointer
+    doubling: after round r each frame holds the product of the 2^r local transforms above it, so
+    ceil(log2 depth) rounds (5 for both models) of one gather and one batched matmul compose the
+    tree. The same numbers as ``chain.forward_kinematics_tensor`` to rounding (tested, with forward-
+    and reverse-mode derivatives), in about 30 operations.
+
+    Args:
+        chain: a built ``pytorch_kinematics`` chain (its dtype and device are used).
+    Call with q: (B, n_joints) in ``chain.get_joint_parameter_names()`` order; returns (F, B, 4, 4).
+    """
+
+    def __init__(self, chain):
+        S = chain._static_offsets                                      # (F, 4, 4)
+        F = S.shape[0]
+        self.n_frames = F
+        jidx = chain._joint_indices_clamped.long()                      # (F,)
+        jtype = chain.joint_type_indices.long()                         # 0 fixed, 1 revolute, 2 prismatic
+        axes = chain.axes.to(S)                                         # (n_joints, 3)
+        a = axes[jidx] if axes.shape[0] else S.new_zeros(F, 3)          # (F, 3) each frame's joint axis
+        z = torch.zeros_like(a[:, 0])
+        K = torch.stack([torch.stack([z, -a[:, 2], a[:, 1]], -1), torch.stack([a[:, 2], z, -a[:, 0]], -1),
+                         torch.stack([-a[:, 1], a[:, 0], z], -1)], -2)  # (F, 3, 3) cross-product matrices
+        rev = (jtype == 1).to(S)[:, None, None]
+        self.SR, self.St = S[:, :3, :3], S[:, :3, 3]
+        self.SK = (S[:, :3, :3] @ K) * rev                                # S_R K, zero unless revolute
+        self.SK2 = (S[:, :3, :3] @ K @ K) * rev
+        self.Sa = (S[:, :3, :3] @ a.unsqueeze(-1)).squeeze(-1) * (jtype == 2).to(S)[:, None]   # S_R axis
+        self.jidx = jidx
+        self.has_joints = axes.shape[0] > 0
+        # pointer doubling: slot F holds the identity; parent[root] = F
+        parent = chain._direct_parent_idx.long().clone()
+        parent[parent < 0] = F
+        ptr = torch.cat([parent, torch.tensor([F], device=parent.device)])
+        rounds = []
+        while bool((ptr[:F] != F).any()):
+            rounds.append(ptr[:F].clone())
+            ptr = ptr[ptr]
+        self.rounds = rounds
+        self.bottom = S.new_tensor([0.0, 0.0, 0.0, 1.0]).view(1, 1, 1, 4)
+        self.eye = torch.eye(4, dtype=S.dtype, device=S.device).view(1, 1, 4, 4)
+
+    def __call__(self, q: torch.Tensor) -> torch.Tensor:
+        B = q.shape[0]
+        F = self.n_frames
+        if self.has_joints:
+            th = q[:, self.jidx].transpose(0, 1)[..., None, None]         # (F, B, 1, 1)
+            R = self.SR.unsqueeze(1) + torch.sin(th) * self.SK.unsqueeze(1) + (1 - torch.cos(th)) * self.SK2.unsqueeze(1)
+            t = self.St.unsqueeze(1) + th[..., 0] * self.Sa.unsqueeze(1)   # (F, B, 3)
+        else:
+            R = self.SR.unsqueeze(1).expand(F, B, 3, 3)
+            t = self.St.unsqueeze(1).expand(F, B, 3)
+        T = torch.cat([torch.cat([R, t.unsqueeze(-1)], -1), self.bottom.expand(F, B, 1, 4)], -2)   # (F, B, 4, 4)
+        eye = self.eye.expand(1, B, 4, 4)
+        T = torch.cat([T, eye], 0)                                      # slot F: the identity
+        for ptr in self.rounds:
+            T = torch.cat([T.index_select(0, ptr) @ T[:F], eye], 0)
+        return T[:F]
+
+
 @dataclass
 class BodyState:
     """Result of ``BodyModel.forward``.
@@ -121,6 +187,7 @@ class BodyModel:
         self._dof_frame = self.chain._dof_frame_indices.to(self.device)
         self._axes = self.chain.axes.to(dtype=dtype, device=self.device)
         self._ancestor = self.chain._dof_ancestor_mask.to(dtype=dtype, device=self.device)  # (Dk, F)
+        self._fk = TreeKinematics(self.chain)
         parts = self.spec["parts"]
         self._part_frame = torch.tensor([f2i[parts[p]["link"]] for p in self.part_names], **kw)
         self._align = torch.tensor([_ALIGN[parts[p]["axis"]] for p in self.part_names], dtype=dtype, **kw)
@@ -262,8 +329,7 @@ class BodyModel:
     def frames(self, x: torch.Tensor) -> torch.Tensor:
         """All chain frames, (F, B, 4, 4), for x: (B, D)."""
         self._check_kind(x)
-        q = x[:, self._pk_cols]
-        return self.chain.forward_kinematics_tensor(q, analytical_grad=False)
+        return self._fk(x[:, self._pk_cols])
 
     def _shape_params(self, x: torch.Tensor) -> torch.Tensor:
         """(B, P, 9) superquadric parameters of every part, bending angle mirrored on the left."""

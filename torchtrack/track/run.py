@@ -56,6 +56,13 @@ POSE_DEFAULTS = {"arm": 0.3, "human": 1.0}
 # 11.0 -> 11.2 px; better on two, worse on three), and the real NTU clip's arm by eye worse.
 MAX_SIZE = 0
 
+# pools of at most this many surface nodes in all (hypotheses or particles × the model's nodes) are
+# tracked with the descriptors of the next frame computed in a background thread and torch on one
+# thread (``track_sequence(pipeline=)``). Measured (`python scripts/bench.py --only track`, 2 cores):
+# the arm (3 × 392 nodes) ARM_MEASURE; the body (7 × 2472) lost with it (4.1 -> 3.2–3.6 frames/s:
+# its tensor operations use both cores).
+PIPELINE_NODES = 5000
+
 
 def paper_defaults(name: str) -> dict:
     """The paper's k, ns, pf for a model name (arm models: the arm's; else the body's)."""
@@ -94,7 +101,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    particles: int | None = None, layers: int = 5, survival: float = 0.5, diffusion: float = 0.5,
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
                    flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float = 0.0, memory: float = 0.0, jumps: int = 0,
-                   pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE) -> dict:
+                   pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
+                   pipeline: bool | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -109,6 +117,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``max_size``: frames whose longer side exceeds this many pixels are tracked resampled to it
     (the camera and clicks with them; ``joints2d`` and the overlay stay in the frames' own pixels;
     0, the default: track at full size; see ``MAX_SIZE``).
+    ``pipeline``: compute the next frame's descriptors in a background thread while this one is
+    tracked, torch on one thread meanwhile (default: for pools of at most ``PIPELINE_NODES`` nodes
+    in all, i.e. the arm's; ``settings["pipeline"]`` says which ran). The results are the same.
     ``flow_preset`` / ``flow_refinement``: the DIS optical flow (``FLOW_DEFAULTS`` per model kind
     when the preset is not given: a body ``medium`` without variational refinement, an arm
     ``ultrafast``; a preset given alone keeps its own refinement)."""
@@ -210,70 +221,118 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     writer = None
     prev_img, pool, prev_pool, last, velocity, pool_score = None, None, None, None, None, None
     camd = cam_full.to(dtype=m.dtype)             # the output's pixels: the frames' own
-    with Progress(len(rng), f"track ({method}, k={cfg.hypotheses})", enabled=progress) as bar:
-        for t, full in zip(rng, seq.frames(rng.start, rng.stop)):
-            t0 = time.perf_counter()
-            img = full if work == 1 else cv2.resize(full, size, interpolation=cv2.INTER_AREA)
-            feats = compute_features(img, prev_img, fcfg)
-            if pool is None:
-                ti = time.perf_counter()
-                # one initialisation for every method: the paper's pool size (or more), cut to k
-                k_init = max(cfg.hypotheses, d["hypotheses"])
-                key = (name, k_init, rng.start)
-                if init_cache is not None and key in init_cache:
-                    pool, info = init_cache[key]
-                    pool = pool.clone()
-                else:
-                    pool, info = initialize_from_clicks(m, cam, feats, ini, k=k_init, body_clicks=body_clicks)
-                    if init_cache is not None:
-                        init_cache[key] = (pool.clone(), info)
-                if not particle:
-                    pool = pool[:cfg.hypotheses]
-                out["init"] = info
-                out["init_seconds"] = round(time.perf_counter() - ti, 3)
-                t0 += time.perf_counter() - ti                  # time_per_frame leaves the initialisation out
-                prev_pool = None
+    # small pools are dispatch-bound on one core: the next frame's descriptors are then computed in
+    # a background thread on the other, and torch keeps to one thread (``PIPELINE_NODES``)
+    n_rows = (pcfg.particles if particle else cfg.hypotheses) * m.n_nodes
+    background = n_rows <= PIPELINE_NODES if pipeline is None else bool(pipeline)
+    out["settings"]["pipeline"] = background
+    threads = torch.get_num_threads()
+    if background and m.device.type == "cpu":
+        torch.set_num_threads(1)
+    try:
+        with Progress(len(rng), f"track ({method}, k={cfg.hypotheses})", enabled=progress) as bar:
+            frames_in = _prefetch(seq.frames(rng.start, rng.stop), None if work == 1 else size, fcfg, background)
+            for t in rng:
+                t0 = time.perf_counter()                  # the wait for this frame's descriptors counts
+                item = next(frames_in, None)
+                if item is None:
+                    break
+                full, img, feats = item
+                if pool is None:
+                    ti = time.perf_counter()
+                    # one initialisation for every method: the paper's pool size (or more), cut to k
+                    k_init = max(cfg.hypotheses, d["hypotheses"])
+                    key = (name, k_init, rng.start)
+                    if init_cache is not None and key in init_cache:
+                        pool, info = init_cache[key]
+                        pool = pool.clone()
+                    else:
+                        pool, info = initialize_from_clicks(m, cam, feats, ini, k=k_init, body_clicks=body_clicks)
+                        if init_cache is not None:
+                            init_cache[key] = (pool.clone(), info)
+                    if not particle:
+                        pool = pool[:cfg.hypotheses]
+                    out["init"] = info
+                    out["init_seconds"] = round(time.perf_counter() - ti, 3)
+                    t0 += time.perf_counter() - ti                  # time_per_frame leaves the initialisation out
+                    prev_pool = None
+                    if particle:
+                        tracker.start(pool)
+                start = pool
+                if velocity is not None and cfg.velocity:
+                    pool = m.layout.clamp(pool + cfg.velocity * velocity)         # constant-velocity prediction
                 if particle:
-                    tracker.start(pool)
-            start = pool
-            if velocity is not None and cfg.velocity:
-                pool = m.layout.clamp(pool + cfg.velocity * velocity)         # constant-velocity prediction
-            if particle:
-                r = tracker.step(feats, None if last is None else last[None])
-            else:
-                r = tracker.step(pool, feats, prev_pool, pool_score)
-            pool_score = r.extra.get("next_score")
-            out["evaluations_per_frame"].append(int(r.extra.get("evaluations", 0)))
-            best = r.x[r.best]
-            if "parent" in r.extra:                              # mht, single: per-hypothesis motion
-                pool, prev_pool, velocity = carry(m.layout, r, start)
-            else:                                                # css, particle filters: the estimate's
-                velocity = None if last is None else m.layout.difference(best, last)   # headings modulo 2π
-                pool = m.layout.canonical(r.next_pool)
-                prev_pool = _parents(pool, r.x, m.layout)
-            last = best
-            j = m.joints(best[None])[0]
-            jc = camd.to_camera(j)
-            uv, _ = camd.project(j)
-            out["frames"].append(t)
-            out["joints3d"].append(jc.double().numpy().round(5).tolist())
-            out["joints2d"].append(uv.double().numpy().round(3).tolist())
-            out["parameters"]["values"].append(best.double().numpy().round(6).tolist())
-            out["hypotheses"].append({"cost": r.cost.double().numpy().round(6).tolist(),
-                                      "sigmas": r.sigmas.double().numpy().round(5).tolist(),
-                                      "x": r.x.double().numpy().round(5).tolist()})
-            prev_img = img
-            out["time_per_frame"].append(round(time.perf_counter() - t0, 4))
-            if overlay:
-                from ..viz import draw_overlay
-                frame = draw_overlay(full, m, camd, best, f"frame {t}  cost {float(r.cost[r.best]):.4f}")
-                if writer is None:
-                    writer = _video_writer(overlay, cam.fps, frame.shape[1], frame.shape[0])
-                writer.write(frame)
-            bar.update(fps=f"{1.0 / max(out['time_per_frame'][-1], 1e-6):.2f}")
-    if writer is not None:
-        writer.release()
+                    r = tracker.step(feats, None if last is None else last[None])
+                else:
+                    r = tracker.step(pool, feats, prev_pool, pool_score)
+                pool_score = r.extra.get("next_score")
+                out["evaluations_per_frame"].append(int(r.extra.get("evaluations", 0)))
+                best = r.x[r.best]
+                if "parent" in r.extra:                              # mht, single: per-hypothesis motion
+                    pool, prev_pool, velocity = carry(m.layout, r, start)
+                else:                                                # css, particle filters: the estimate's
+                    velocity = None if last is None else m.layout.difference(best, last)   # headings modulo 2π
+                    pool = m.layout.canonical(r.next_pool)
+                    prev_pool = _parents(pool, r.x, m.layout)
+                last = best
+                j = m.joints(best[None])[0]
+                jc = camd.to_camera(j)
+                uv, _ = camd.project(j)
+                out["frames"].append(t)
+                out["joints3d"].append(jc.double().numpy().round(5).tolist())
+                out["joints2d"].append(uv.double().numpy().round(3).tolist())
+                out["parameters"]["values"].append(best.double().numpy().round(6).tolist())
+                out["hypotheses"].append({"cost": r.cost.double().numpy().round(6).tolist(),
+                                          "sigmas": r.sigmas.double().numpy().round(5).tolist(),
+                                          "x": r.x.double().numpy().round(5).tolist()})
+                prev_img = img
+                out["time_per_frame"].append(round(time.perf_counter() - t0, 4))
+                if overlay:
+                    from ..viz import draw_overlay
+                    frame = draw_overlay(full, m, camd, best, f"frame {t}  cost {float(r.cost[r.best]):.4f}")
+                    if writer is None:
+                        writer = _video_writer(overlay, cam.fps, frame.shape[1], frame.shape[0])
+                    writer.write(frame)
+                bar.update(fps=f"{1.0 / max(out['time_per_frame'][-1], 1e-6):.2f}")
+    finally:
+        torch.set_num_threads(threads)
+        if writer is not None:
+            writer.release()
     return out
+
+
+def _prefetch(frames, size, fcfg, background: bool = True):
+    """Yield (frame, working image, its ``FrameFeatures`` with flow from the previous one) for each
+    frame of the iterator ``frames``, resampled to ``size`` (w, h) (or not, when None). With
+    ``background``, frame t + 1 is read and its descriptors computed in a background thread while
+    frame t is tracked (OpenCV and torch kernels release the interpreter lock). Errors (a bad frame)
+    surface when their frame is reached."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    it = iter(frames)
+
+    def load(prev_img):
+        try:
+            full = next(it)
+        except StopIteration:
+            return None
+        img = full if size is None else cv2.resize(full, size, interpolation=cv2.INTER_AREA)
+        return full, img, compute_features(img, prev_img, fcfg).prepare()
+
+    if not background:
+        item = load(None)
+        while item is not None:
+            yield item
+            item = load(item[1])
+        return
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        job = pool.submit(load, None)
+        while True:
+            item = job.result()
+            if item is None:
+                return
+            job = pool.submit(load, item[1])
+            yield item
 
 
 def _parents(pool: torch.Tensor, optimised: torch.Tensor, layout) -> torch.Tensor:
