@@ -463,10 +463,14 @@ class BodyModel:
         inv_a = 1.0 / sp[..., :3].clamp_min(1e-9)                          # (B, P, 3)
         Rs = Rc * inv_a.unsqueeze(-2)                                      # columns scaled by 1 / a
         offs = -(off * inv_a)
-        u = x.new_empty(B, self._range_node.numel(), 3)                   # (B, Qr, 3) scaled canonical
         nodes = state.nodes
-        for lo, hi, o, s in self._bury_ranges:
-            u[:, s:s + hi - lo] = torch.baddbmm(offs[:, o, None], nodes[:, lo:hi], Rs[:, o])
+        if B * self._range_node.numel() <= self.RIGID_GATHER:            # a small pool: one gather
+            ro = self._range_other
+            u = (nodes[:, self._range_node].unsqueeze(-2) @ Rs[:, ro]).squeeze(-2) + offs[:, ro]
+        else:                                                             # (B, Qr, 3) scaled canonical
+            u = x.new_empty(B, self._range_node.numel(), 3)
+            for lo, hi, o, s in self._bury_ranges:
+                u[:, s:s + hi - lo] = torch.baddbmm(offs[:, o, None], nodes[:, lo:hi], Rs[:, o])
         box = _in_box(u, sp) & self._range_pair
         Qr, P = u.shape[1], sp.shape[1]
         flat = torch.nonzero(box.view(-1)).squeeze(1)                     # b · Qr + q
