@@ -146,24 +146,35 @@ class Camera:
         pc = self.to_camera(points)
         return self.project_camera(pc), pc[..., 2]
 
+    def _intrinsics(self) -> tuple[float, float, float, float, float]:
+        """(f_x, skew, c_x, f_y, c_y) of K as Python numbers, read from K once (and again only if K
+        is replaced or changed in place): scalar factors cost one operation each, K[i, j] three."""
+        c = self.__dict__.get("_kcache")
+        if c is None or c[0] is not self.K or c[1] != self.K._version:
+            k = self.K.detach().double().cpu()
+            c = (self.K, self.K._version, (float(k[0, 0]), float(k[0, 1]), float(k[0, 2]), float(k[1, 1]), float(k[1, 2])))
+            self.__dict__["_kcache"] = c
+        return c[2]
+
     def project_camera(self, pc: torch.Tensor) -> torch.Tensor:
         """Camera-frame points (..., 3) → pixels (..., 2)."""
-        K = self.K.to(pc)
+        fx, sk, cx, fy, cy = self._intrinsics()
         z = pc[..., 2:3].clamp_min(1e-6)
         xy = pc[..., :2] / z
-        u = K[0, 0] * xy[..., 0] + K[0, 1] * xy[..., 1] + K[0, 2]
-        v = K[1, 1] * xy[..., 1] + K[1, 2]
+        x, y = xy.unbind(-1)
+        u = fx * x + sk * y + cx
+        v = fy * y + cy
         return torch.stack([u, v], dim=-1)
 
     def project_jacobian(self, points: torch.Tensor) -> torch.Tensor:
         """∂uv/∂(world point), (..., 2, 3), for points (..., 3)."""
         pc = self.to_camera(points)
-        K = self.K.to(pc)
-        X, Y, Z = pc[..., 0], pc[..., 1], pc[..., 2].clamp_min(1e-6)
-        iz = 1.0 / Z
+        fx, sk, _, fy, _ = self._intrinsics()
+        X, Y, Z = pc.unbind(-1)
+        iz = 1.0 / Z.clamp_min(1e-6)
         zero = torch.zeros_like(X)
-        du = torch.stack([K[0, 0] * iz, K[0, 1] * iz, -(K[0, 0] * X + K[0, 1] * Y) * iz * iz], dim=-1)
-        dv = torch.stack([zero, K[1, 1] * iz, -K[1, 1] * Y * iz * iz], dim=-1)
+        du = torch.stack([fx * iz, sk * iz, -(fx * X + sk * Y) * iz * iz], dim=-1)
+        dv = torch.stack([zero, fy * iz, -fy * Y * iz * iz], dim=-1)
         return torch.stack([du, dv], dim=-2) @ self.R.to(pc)
 
     def in_image(self, uv: torch.Tensor) -> torch.Tensor:

@@ -128,6 +128,7 @@ def minimize(problem, x0: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor
     scale = W.rsqrt()
     lo, hi = lower[free], upper[free]
     F = int(free.sum())
+    fidx = torch.nonzero(free).squeeze(1)                # the free columns (an index: no mask per use)
     x = _sanitize(x0.clone(), lower, upper)
     f, g, H = problem.linearize(x, free)
     ok = _finite_rows(f, g, H)
@@ -145,7 +146,7 @@ def minimize(problem, x0: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor
         run = status == RUNNING
         if not bool(run.any()):
             break
-        xf = x[:, free]
+        xf = x.index_select(1, fidx)
         held = ((xf <= lo + tiny) & (g > 0)) | ((xf >= hi - tiny) & (g < 0))        # active set
         pg = torch.where(held, torch.zeros_like(g), g)
         conv_g = (pg.abs() * scale).amax(1) < opt.gtol
@@ -159,9 +160,9 @@ def minimize(problem, x0: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor
         good = info == 0
         delta = torch.cholesky_solve(-pg.unsqueeze(-1), torch.where(good[:, None, None], Lc, eye)).squeeze(-1)
         delta = torch.where(good[:, None], delta, torch.zeros_like(delta))
-        xt = x.clone()
-        xt[:, free] = torch.maximum(torch.minimum(xf + delta, hi), lo)
-        dp = xt[:, free] - xf
+        xtf = torch.maximum(torch.minimum(xf + delta, hi), lo)
+        xt = x.index_copy(1, fidx, xtf)
+        dp = xtf - xf
         pred = -((g * dp).sum(1) + 0.5 * (dp.unsqueeze(1) @ H @ dp.unsqueeze(-1)).reshape(B))
         ft, gt, Ht = problem.linearize(xt, free)   # the trial's derivatives serve the next step if accepted
         actual = f - ft
@@ -322,4 +323,5 @@ class BodyProblem:
             H = H + weighted_gram(Fl.batch.repeat_interleave(3), rows, w, B)
         g, H = g / N, H / N
         gp, hp = obj.prior_gradient_hessian(x)
-        return res.cost, g + gp[:, free], H + torch.diag_embed(hp[:, free])
+        fidx = torch.nonzero(free.to(x.device)).squeeze(1)
+        return res.cost, g + gp.index_select(1, fidx), H + torch.diag_embed(hp.index_select(1, fidx))

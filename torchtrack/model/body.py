@@ -517,6 +517,30 @@ class BodyModel:
         out[..., self._pk_cols] = S_k
         return out if cols is None else out[..., cols.to(self.device)]
 
+    def _column_plan(self, cols: torch.Tensor | None) -> dict:
+        """Where the columns ``cols`` (D,) bool (None: all) go in J, made once per mask: their
+        count, the kinematic columns among them (device index or None) and their places, whether
+        those are J's first columns in order, and the shape and bone-length columns' places."""
+        cols = torch.ones(self.dim, dtype=torch.bool) if cols is None else cols.cpu()
+        key = tuple(cols.tolist())
+        cache = self.__dict__.setdefault("_plans", {})
+        if key not in cache:
+            colidx = torch.nonzero(cols).squeeze(1)
+            pos = torch.full((self.dim,), -1, dtype=torch.long)
+            pos[colidx] = torch.arange(len(colidx))
+            pk = self._pk_cols.cpu()
+            kin_sel = cols[pk]
+            kpos = pos[pk[kin_sel]]
+            shape_pos = pos[self._shape_cols.cpu()]                  # (P, 9)
+            bone_pos = torch.where(self._bone_col.cpu() >= 0, pos[self._bone_col.cpu().clamp_min(0)], -1)
+            cache[key] = {"n": len(colidx),
+                          "kin_sel": torch.nonzero(kin_sel).squeeze(1).to(self.device) if bool(kin_sel.any()) else None,
+                          "kpos": kpos.to(self.device),
+                          "kin_identity": len(kpos) == len(colidx) and bool((kpos == torch.arange(len(kpos))).all()),
+                          "shape_pos": shape_pos, "bone_pos": bone_pos,
+                          "any_shape": bool((shape_pos >= 0).any() or (bone_pos >= 0).any())}
+        return cache[key]
+
     def image_jacobian(self, x: torch.Tensor, camera, cols: torch.Tensor | None = None):
         """Image points of the nodes and their Jacobian with respect to x.
 
@@ -529,25 +553,20 @@ class BodyModel:
             uv (B, N, 2), depth (B, N), J (B, N, 2, Dc), and the ``BodyState``.
         """
         x = self._check(x)
-        cols = torch.ones(self.dim, dtype=torch.bool) if cols is None else cols.cpu()
+        plan = self._column_plan(cols)
         st = self.forward(x)
         uv, depth = camera.project(st.nodes)
         A = camera.project_jacobian(st.nodes)                        # (B, N, 2, 3)
         B, N = uv.shape[:2]
-        colidx = torch.nonzero(cols).squeeze(1)
-        pos = torch.full((self.dim,), -1, dtype=torch.long)
-        pos[colidx] = torch.arange(len(colidx))
-        kin_sel = cols[self._pk_cols.cpu()]
-        J = uv.new_zeros(B, N, 2, len(colidx))
-        if kin_sel.any():
-            S = self._spatial_jacobian(st.frames, self._part_frame)[..., kin_sel.to(self.device)]  # (B,P,6,k)
-            kpos = pos[self._pk_cols.cpu()[kin_sel]].to(self.device)
+        J = uv.new_zeros(B, N, 2, plan["n"])
+        if plan["kin_sel"] is not None:
+            S = self._spatial_jacobian(st.frames, self._part_frame)[..., plan["kin_sel"]]  # (B,P,6,k)
+            kpos = plan["kpos"]
             t = st.part_poses[:, self.node_part, :3, 3]
             r = st.nodes - t                                          # (B, N, 3)
             M = torch.cat([A, torch.cross(r.unsqueeze(2).expand_as(A), A, dim=-1)], dim=-1)  # (B, N, 2, 6)
             k = S.shape[-1]
-            Jk = J if k == J.shape[-1] and bool((kpos == torch.arange(k, device=kpos.device)).all()) \
-                else uv.new_empty(B, N, 2, k)
+            Jk = J if plan["kin_identity"] else uv.new_empty(B, N, 2, k)
             P = len(self.part_slices)
             if B * N <= self.RIGID_GATHER:                            # one matmul over (hypothesis, part)
                 Mp = M.index_select(1, self._pad_index).view(B * P, self._pad_len * 2, 6)
@@ -558,9 +577,8 @@ class BodyModel:
                     Jk[:, s:e] = torch.bmm(M[:, s:e].reshape(B, -1, 6), S[:, p]).view(B, e - s, 2, k)
             if Jk is not J:
                 J[..., kpos] = Jk
-        shape_pos = pos[self._shape_cols.cpu()]                      # (P, 9)
-        bone_pos = torch.where(self._bone_col.cpu() >= 0, pos[self._bone_col.cpu().clamp_min(0)], -1)
-        if (shape_pos >= 0).any() or (bone_pos >= 0).any():
+        shape_pos, bone_pos = plan["shape_pos"], plan["bone_pos"]
+        if plan["any_shape"]:
             sp = self._shape_params(x)                                # (B, P, 9)
             dq = shape_jacobian(sp[:, self.node_part], self.node_eo)  # (B, N, 3, 9) canonical
             dq[..., 8] *= self._alpha_sign[self.node_part][:, None]
