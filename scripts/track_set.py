@@ -2,7 +2,7 @@
 """Track a set of sequences made from the motion-capture clips and print per-sequence and mean
 errors as JSON: how session 5 judged tracking changes (README, "Tracking").
 
-    python scripts/track_set.py --out DIR [--set ten|heldout|arms|all] [--frames 40]
+    python scripts/track_set.py --out DIR [--set ten|heldout|arms|bodies|mocap_arms|all] [--frames 40]
                                 [--set-kw velocity=1.0 --set-kw flow_preset='"medium"' ...]
 
 Makes (once, under DIR/seq) the sequences of the chosen set with `torchtrack synth` (clips from
@@ -15,7 +15,7 @@ sequences; also ``best_in_pool_mm``, the MPJPE of the pool's member nearest the 
 loses), and with ``--keep`` each result.json under DIR/result. The sets: ``ten`` (the comparison's four, the two §6 experiments, Bandai punch,
 raise-both-hands and bow, FAIR jumping), ``heldout`` (Bandai kick, walk-turn-left and
 wave-right-hand, CMU jumping jacks, martial 04 and 16_15), ``arms`` (the arm experiment with seeds
-0-3), ``mocap_arms`` (nine of the body sequences, each tracked with ``--model arm`` on the arm
+0-3), ``bodies`` (the body experiment with seeds 0-3: mht against ``--set-kw method='"single"'``), ``mocap_arms`` (nine of the body sequences, each tracked with ``--model arm`` on the arm
 that moves more, from the sequence's full clicks), ``all`` (the first three).
 """
 import argparse
@@ -45,10 +45,12 @@ SYNTH = {   # name: (clip under MOCAP, azimuth, extra synth options)
     "martial": ("cmu/daz_friendly_aclstm/martial_04.bvh", 40, []),
     "c1615": ("cmu/daz_friendly/16_15.bvh", 75, []),
 }
-EXPERIMENTS = {"body6": ("body", 0), "arm6": ("arm", 0), "arm_s1": ("arm", 1), "arm_s2": ("arm", 2), "arm_s3": ("arm", 3)}
+EXPERIMENTS = {"body6": ("body", 0), "arm6": ("arm", 0), "arm_s1": ("arm", 1), "arm_s2": ("arm", 2), "arm_s3": ("arm", 3),
+               "body_s1": ("body", 1), "body_s2": ("body", 2), "body_s3": ("body", 3)}
 SETS = {"ten": ["walk_07_03", "dance_05_15", "jump_13_32", "wave_fair", "body6", "arm6", "punch", "raise", "bow", "fjump"],
         "heldout": ["kick", "turn", "bwave", "jjacks", "martial", "c1615"],
-        "arms": ["arm6", "arm_s1", "arm_s2", "arm_s3"]}
+        "arms": ["arm6", "arm_s1", "arm_s2", "arm_s3"],
+        "bodies": ["body6", "body_s1", "body_s2", "body_s3"]}
 # the arm of a full-body sequence (the one that moves more, relative to its shoulder), tracked with
 # --model arm from the sequence's full clicks
 SETS["mocap_arms"] = [f"{n}:arm" for n in ("bwave", "punch", "raise", "wave_fair", "dance_05_15", "jump_13_32", "bow",
