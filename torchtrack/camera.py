@@ -171,7 +171,7 @@ class Camera:
         pc = self.to_camera(points)
         fx, sk, _, fy, _ = self._intrinsics()
         X, Y, Z = pc.unbind(-1)
-        iz = 1.0 / Z.clamp_min(1e-6)
+        iz = torch.reciprocal(Z.clamp_min(1e-6))
         zero = torch.zeros_like(X)
         du = torch.stack([fx * iz, sk * iz, -(fx * X + sk * Y) * iz * iz], dim=-1)
         dv = torch.stack([zero, fy * iz, -fy * Y * iz * iz], dim=-1)

@@ -155,7 +155,7 @@ def minimize(problem, x0: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor
         if not bool(run.any()):
             break
         keep = (~held).to(dt)
-        A = H * keep[:, :, None] * keep[:, None, :] + torch.diag_embed(lam[:, None] * W + (1 - keep) * 1.0)
+        A = H * keep[:, :, None] * keep[:, None, :] + torch.diag_embed(lam[:, None] * W + torch.rsub(keep, 1) * 1.0)
         Lc, info = torch.linalg.cholesky_ex(A)
         good = info == 0
         delta = torch.cholesky_solve(-pg.unsqueeze(-1), torch.where(good[:, None, None], Lc, eye)).squeeze(-1)
@@ -170,7 +170,7 @@ def minimize(problem, x0: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor
         step_ok = good & torch.isfinite(ft) & (pred > 0) & (ratio > opt.accept) & run
         step_len = torch.sqrt((dp * dp * W).sum(1))
         # λ update (Nielsen): shrink on success, grow on failure
-        shrink = torch.clamp(1 - (2 * ratio.clamp(max=1.0) - 1) ** 3, min=1 / 3)
+        shrink = torch.clamp(torch.rsub((2 * ratio.clamp(max=1.0) - 1) ** 3, 1), min=1 / 3)
         lam = torch.where(step_ok, lam * shrink, torch.where(run, lam * nu, lam))
         nu = torch.where(step_ok, torch.full_like(nu, 2.0), torch.where(run, nu * 2, nu))
         iters = iters + run.long()

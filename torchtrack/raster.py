@@ -85,7 +85,7 @@ def _plane_coefficients(tri: torch.Tensor, tz: torch.Tensor) -> torch.Tensor:
     e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
     area = (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]).unsqueeze(1)         # doubled signed area
     ok = area.abs() > 1e-12
-    inv = torch.where(ok, 1.0 / torch.where(ok, area, torch.ones_like(area)), torch.zeros_like(area))
+    inv = torch.where(ok, torch.reciprocal(torch.where(ok, area, torch.ones_like(area))), torch.zeros_like(area))
     L = torch.stack([-d[..., 1], d[..., 0], c], -1) * inv.unsqueeze(-1)   # (T, 3, 3): λ_i's a, b, c
     iz = (L / tz.unsqueeze(-1)).sum(1)                                    # (T, 3)
     l0 = torch.where(ok, L[:, 0], torch.tensor([0.0, 0.0, -1.0], dtype=tri.dtype, device=tri.device))
@@ -186,7 +186,7 @@ def _triangle_setup(uvz: torch.Tensor, width: int, height: int, near: float):
 
 def _depth_key(iz: torch.Tensor, lab: torch.Tensor) -> torch.Tensor:
     """z-buffer keys from inverse depths iz and int32 labels (same shapes)."""
-    zq = (1.0 / (iz * DEPTH_QUANTUM)).round().clamp(0, EMPTY_KEY // _LABELS - 1).int()
+    zq = torch.reciprocal(iz * DEPTH_QUANTUM).round().clamp(0, EMPTY_KEY // _LABELS - 1).int()
     return zq * _LABELS + lab
 
 

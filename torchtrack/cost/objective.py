@@ -243,7 +243,7 @@ class Objective:
                                 cfg.mb_floor, self.maps)
         e = assoc.offset
         r = self.rho(e * e, cfg.sigma_edge, cfg.nu).rho
-        weak = cfg.weak_edge_cost * (1 - assoc.weight) * self.rho_out                # (C,) constant per candidate
+        weak = cfg.weak_edge_cost * torch.rsub(assoc.weight, 1) * self.rho_out                # (C,) constant per candidate
         q = r + weak
         T = cfg.assign_temperature * cfg.nu
         # the outlier option: ρ_out, or k ρ_out where the body itself lies just outside the contour
@@ -265,7 +265,7 @@ class Objective:
         edge_blk = EdgeBlock(assoc, e, coeff, None, rim)
         if J is not None:
             t = rim.t[:, None, None]
-            Jr = (1 - t) * J[b, rim.node_a] + t * J[b, rim.node_b]                   # (K, 2, Dc), t held fixed
+            Jr = torch.rsub(t, 1) * J[b, rim.node_a] + t * J[b, rim.node_b]                   # (K, 2, Dc), t held fixed
             edge_blk.jacobian = -(d.unsqueeze(1) @ Jr).squeeze(1)                  # (K, Dc), per rim point
 
         n_bf = vis.back.sum(-1).to(x.dtype)

@@ -27,14 +27,15 @@ def lorentzian(s: torch.Tensor, sigma: float | torch.Tensor = 1.0, nu: float | t
     """Lorentzian, eq. 2: ρ = ν log(1 + s/σ²)."""
     a = 1.0 / (sigma * sigma)
     u = 1.0 + s * a
-    return Rho(nu * torch.log(u), nu * a / u, -nu * a * a / (u * u))
+    # (torch.reciprocal(t) * c is what c / t computes, without Python's reflected-operator wrapper)
+    return Rho(nu * torch.log(u), torch.reciprocal(u) * (nu * a), torch.reciprocal(u * u) * (-nu * a * a))
 
 
 def leclerc(s: torch.Tensor, sigma: float | torch.Tensor = 1.0, nu: float | torch.Tensor = 1.0) -> Rho:
     """Leclerc, eq. 3: ρ = ν (1 − exp(−s/σ²))."""
     a = 1.0 / (sigma * sigma)
     e = torch.exp(-s * a)
-    return Rho(nu * (1.0 - e), nu * a * e, -nu * a * a * e)
+    return Rho(nu * torch.rsub(e, 1.0), nu * a * e, -nu * a * a * e)
 
 
 def gaussian(s: torch.Tensor, sigma: float | torch.Tensor = 1.0, nu: float | torch.Tensor = 1.0) -> Rho:

@@ -90,7 +90,7 @@ class TreeKinematics:
         F = self.n_frames
         if self.has_joints:
             th = q[:, self.jidx].transpose(0, 1)[..., None, None]         # (F, B, 1, 1)
-            R = self.SR.unsqueeze(1) + torch.sin(th) * self.SK.unsqueeze(1) + (1 - torch.cos(th)) * self.SK2.unsqueeze(1)
+            R = self.SR.unsqueeze(1) + torch.sin(th) * self.SK.unsqueeze(1) + torch.rsub(torch.cos(th), 1) * self.SK2.unsqueeze(1)
             t = self.St.unsqueeze(1) + th[..., 0] * self.Sa.unsqueeze(1)   # (F, B, 3)
         else:
             R = self.SR.unsqueeze(1).expand(F, B, 3, 3)
@@ -146,7 +146,8 @@ def _inside_test(u, sp, flat, other, Qr: int, P: int, margin: float):
     e1, e2 = prm[:, 3], prm[:, 4]
     X = c[:, 0] / (1 + prm[:, 5] * w[:, 2]).clamp_min(1e-3)
     Y = c[:, 1] / (1 + prm[:, 6] * w[:, 2]).clamp_min(1e-3)
-    F = (X.pow(2 / e2) + Y.pow(2 / e2)).pow(e2 / e1) + c[:, 2].pow(2 / e1)
+    i2 = torch.reciprocal(e2) * 2                                           # 2 / e2
+    F = (X.pow(i2) + Y.pow(i2)).pow(e2 / e1) + c[:, 2].pow(torch.reciprocal(e1) * 2)
     return b, q, F < (1 - margin)
 
 
@@ -460,7 +461,7 @@ class BodyModel:
             return out.view(B, N)
         sp = self._shape_params(x)                                        # (B, P, 9)
         Rc, off = self._canonical_frames(x, state)
-        inv_a = 1.0 / sp[..., :3].clamp_min(1e-9)                          # (B, P, 3)
+        inv_a = torch.reciprocal(sp[..., :3].clamp_min(1e-9))                          # (B, P, 3)
         Rs = Rc * inv_a.unsqueeze(-2)                                      # columns scaled by 1 / a
         offs = -(off * inv_a)
         nodes = state.nodes
