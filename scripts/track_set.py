@@ -3,6 +3,7 @@
 errors as JSON: how session 5 judged tracking changes (README, "Tracking").
 
     python scripts/track_set.py --out DIR [--set ten|heldout|arms|bodies|mocap_arms|all] [--frames 40]
+                                [--jitter N [--jitter-px 0.001]]
                                 [--set-kw velocity=1.0 --set-kw flow_preset='"medium"' ...]
 
 Makes (once, under DIR/seq) the sequences of the chosen set with `torchtrack synth` (clips from
@@ -24,6 +25,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -107,6 +109,11 @@ def main():
     ap.add_argument("--keep", action="store_true", help="write each result.json under DIR/result")
     ap.add_argument("--set-kw", action="append", default=[], metavar="KEY=VALUE",
                     help="a track_sequence keyword (VALUE a Python literal), repeatable")
+    ap.add_argument("--jitter", type=int, default=0, metavar="N",
+                    help="also track every sequence N more times, each click moved by a random "
+                         "offset of --jitter-px: the set means' spread under changes that should not "
+                         "matter (session 8: a few px and ~15 mm)")
+    ap.add_argument("--jitter-px", type=float, default=1e-3)
     args = ap.parse_args()
     from torchtrack.data.sequence import load_gt
     from torchtrack.eval.metrics import evaluate
@@ -135,6 +142,17 @@ def main():
         rows[name] = {"mpjpe_mm": ev["mpjpe_mm"], "error_2d_px": ev["error_2d_px"],
                       "frames_under_5px": ev["frames_under_5px"], "frames_per_second": round(len(t) / sum(t), 2),
                       "best_in_pool_mm": best_in_pool(res, seq)}
+        for j in range(args.jitter):                # the same, from clicks moved by ~jitter-px
+            with tempfile.TemporaryDirectory() as tmp:
+                ini = json.loads((seq / "init.json").read_text())
+                g = np.random.default_rng(1000 + j)
+                ini["joints2d"] = {k: [float(u) + float(d) for u, d in zip(v, g.uniform(-1, 1, 2) * args.jitter_px)]
+                                   for k, v in ini["joints2d"].items()}
+                (Path(tmp) / "init.json").write_text(json.dumps(ini))
+                rj = track_sequence(seq, model=model, progress=False, init=Path(tmp) / "init.json", **kw)
+            ej = evaluate(rj, load_gt(seq / "gt.json"))
+            rows[name].setdefault("jitter", []).append({"mpjpe_mm": ej["mpjpe_mm"], "error_2d_px": ej["error_2d_px"],
+                                                        "frames_under_5px": ej["frames_under_5px"]})
         if args.keep:
             from torchtrack.track.run import write_result
             (Path(args.out) / "result").mkdir(parents=True, exist_ok=True)
@@ -146,6 +164,13 @@ def main():
         if names:
             summary[f"mean_{kind}"] = {k: round(sum(rows[n][k] for n in names) / len(names), 3)
                                        for k in ("mpjpe_mm", "error_2d_px", "frames_under_5px", "best_in_pool_mm")}
+            if args.jitter:      # the set mean of each jittered run, and over all runs with the first
+                runs = [[rows[n]] + rows[n]["jitter"] for n in names]
+                per = [{k: round(float(np.mean([r[i][k] for r in runs])), 3) for k in ("mpjpe_mm", "error_2d_px")}
+                       for i in range(args.jitter + 1)]
+                summary[f"jitter_{kind}"] = {"runs": per, **{f"{k}_{f}": round(float(fn([q[k] for q in per])), 3)
+                                                             for k in ("mpjpe_mm", "error_2d_px")
+                                                             for f, fn in (("mean", np.mean), ("std", np.std))}}
     print(json.dumps(summary))
 
 
