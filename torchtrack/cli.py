@@ -363,8 +363,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--flow-refinement", type=int, default=None,
                    help="DIS variational refinement iterations (default: 0 with the body's default preset, "
                         "else the preset's own)")
-    p.add_argument("--dynamics", type=float, default=0.0,
-                   help="sigma (metric units) of a prior around each predicted pose (0: none, the paper)")
+    p.add_argument("--dynamics", type=float, default=None,
+                   help="sigma (metric units) of a prior around each predicted pose (default 1; 0: none, the paper)")
     p.add_argument("--jumps", type=int, default=0,
                    help="mht: the best this many hypotheses also get their limbs' depth flips as samples each frame "
                         "(kinematic jumps; 0: none, the paper)")

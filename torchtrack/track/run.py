@@ -64,6 +64,15 @@ MAX_SIZE = 0
 # operations use both cores).
 PIPELINE_NODES = 5000
 
+# σ (metric units: 0.1 rad, 5 cm of root) of the Gaussian prior around each hypothesis' predicted
+# pose while it is optimised (``MHTConfig.dynamics``; 0 is the paper). Session 8, every sequence
+# tracked twice (`python scripts/track_set.py --out DIR --set all|bodies --jitter 1|2`, clicks moved
+# by 0.001 px the second time): 0 / 1 gave the 15 body sequences 139.8 / 136.2 mm, 8.38 / 7.62 px,
+# the four arm seeds 60.1 / 59.9 mm, 4.33 / 3.88 px, and the body experiment's four seeds (three
+# runs each) 76.1 ± 6.0 / 72.0 ± 1.7 mm, 5.21 / 5.14 px: the sampled hypotheses no longer wander
+# along the directions the image cannot fix.
+DYNAMICS = 1.0
+
 
 def paper_defaults(name: str) -> dict:
     """The paper's k, ns, pf for a model name (arm models: the arm's; else the body's)."""
@@ -101,7 +110,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    progress: bool = True, cost: CostConfig | None = None, velocity: float = 1.0,
                    particles: int | None = None, layers: int = 5, survival: float = 0.5, diffusion: float = 0.5,
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
-                   flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float = 0.0, memory: float = 0.0, jumps: int = 0,
+                   flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float | None = None, memory: float = 0.0, jumps: int = 0,
                    pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
                    pipeline: bool | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
@@ -118,6 +127,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``max_size``: frames whose longer side exceeds this many pixels are tracked resampled to it
     (the camera and clicks with them; ``joints2d`` and the overlay stay in the frames' own pixels;
     0, the default: track at full size; see ``MAX_SIZE``).
+    ``dynamics``: σ (metric units) of a Gaussian prior around each hypothesis' predicted pose while
+    it is optimised (mht, single; default ``DYNAMICS`` = 1; 0: none, as the paper).
     ``pipeline``: compute the next frame's descriptors in a background thread while this one is
     tracked, torch on one thread meanwhile (default: for pools of at most ``PIPELINE_NODES`` nodes
     in all, i.e. the arm's; ``settings["pipeline"]`` says which ran). The results are the same.
@@ -126,6 +137,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``ultrafast``; a preset given alone keeps its own refinement)."""
     if method not in METHODS:
         raise InputError(f"unknown method '{method}' (known: {', '.join(METHODS)})", None, "--method")
+    dynamics = DYNAMICS if dynamics is None else dynamics
     checks = [("--particles", particles is None or particles >= 1, particles), ("--layers", layers >= 1, layers),
               ("--survival", 0 < survival < 1, survival), ("--diffusion", diffusion >= 0, diffusion),
               ("--samples", samples >= 1, samples), ("--css-scale", css_scale > 0, css_scale),
