@@ -239,14 +239,10 @@ def flow_maps(image: np.ndarray, prev: np.ndarray | None = None, config: Feature
 
 
 def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
-                     config: FeatureConfig | None = None, maps: dict | None = None) -> FrameFeatures:
-    """Descriptors of ``image`` (BGR or grey uint8 (H, W[, 3])), with flow from ``prev`` if given.
-
-    ``maps``: ``flow_maps(image, prev, config)`` if already computed (``track`` computes the next
-    frame's in a background thread while this one is tracked); ``image`` and ``prev`` are then
-    not read."""
+                     config: FeatureConfig | None = None) -> FrameFeatures:
+    """Descriptors of ``image`` (BGR or grey uint8 (H, W[, 3])), with flow from ``prev`` if given."""
     cfg = config or FeatureConfig()
-    maps = flow_maps(image, prev, cfg) if maps is None else maps
+    maps = flow_maps(image, prev, cfg)
     grey = maps["grey"]
     H, W = grey.shape
     kw = dict(device=cfg.device, dtype=cfg.dtype)

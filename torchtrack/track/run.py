@@ -242,6 +242,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     threads = torch.get_num_threads()
     if background and m.device.type == "cpu":
         torch.set_num_threads(1)
+    frames_in = None
     try:
         with Progress(len(rng), f"track ({method}, k={cfg.hypotheses})", enabled=progress) as bar:
             frames_in = _prefetch(seq.frames(rng.start, rng.stop), None if work == 1 else size, fcfg, background)
@@ -308,6 +309,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     writer.write(frame)
                 bar.update(fps=f"{1.0 / max(out['time_per_frame'][-1], 1e-6):.2f}")
     finally:
+        if frames_in is not None:
+            frames_in.close()                    # (stops the background thread after an error)
         torch.set_num_threads(threads)
         if writer is not None:
             writer.release()
