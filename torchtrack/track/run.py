@@ -59,7 +59,7 @@ MAX_SIZE = 0
 # pools of at most this many surface nodes in all (hypotheses or particles × the model's nodes) are
 # tracked with the descriptors of the next frame computed in a background thread and torch on one
 # thread (``track_sequence(pipeline=)``). Measured (`python scripts/bench.py --only track`, 2 cores):
-# the arm (3 × 392 nodes, dispatch-bound) 13.9 -> 16.5–18.4 frames/s with the faster kinematics; the
+# the arm (3 × 392 nodes, dispatch-bound) 13.9 -> 17.0–19.3 frames/s with the faster kinematics; the
 # body (7 × 2472) lost with it in every thread split tried (4.1 -> 2.5–3.6 frames/s: its tensor
 # operations use both cores).
 PIPELINE_NODES = 5000
