@@ -69,13 +69,12 @@ def pool_mpjpe(model, camera, x, gt, t: int):
     return ((J - J[:, :1]) - (G - G[:1])[None]).norm(dim=-1).mean(-1) * 1000
 
 
-def best_in_pool(res: dict, seq: Path) -> float:
-    """Mean over frames of the least root-relative MPJPE (mm) of any hypothesis in the frame's pool."""
+def best_in_pool(res: dict, seq: Path, gt) -> float:
+    """Mean over frames of the least root-relative MPJPE (mm) of any hypothesis in the frame's pool
+    (``gt``: the sequence's ``load_gt``)."""
     import torch
 
     from torchtrack import BodyModel, Camera
-    from torchtrack.data.sequence import load_gt
-    gt = load_gt(seq / "gt.json")
     m = BodyModel(res["model"])
     cam = Camera.load(seq / "camera.json").gravity_aligned()[0]          # the world track works in
     errs = [float(pool_mpjpe(m, cam, torch.tensor(h["x"], dtype=m.dtype), gt, t).min())
@@ -136,12 +135,13 @@ def main():
             j, p3 = g["joints"], np.asarray(g["joints3d"])
             motion = {s: np.ptp(p3[:, j.index(f"{s}_wrist")] - p3[:, j.index(f"{s}_shoulder")], 0).sum() for s in "lr"}
             model = "arm" if motion["r"] >= motion["l"] else "arm_left"
+        gt = load_gt(seq / "gt.json")
         res = track_sequence(seq, model=model, progress=False, **kw)
-        ev = evaluate(res, load_gt(seq / "gt.json"))
+        ev = evaluate(res, gt)
         t = res["time_per_frame"]
         rows[name] = {"mpjpe_mm": ev["mpjpe_mm"], "error_2d_px": ev["error_2d_px"],
                       "frames_under_5px": ev["frames_under_5px"], "frames_per_second": round(len(t) / sum(t), 2),
-                      "best_in_pool_mm": best_in_pool(res, seq)}
+                      "best_in_pool_mm": best_in_pool(res, seq, gt)}
         for j in range(args.jitter):                # the same, from clicks moved by ~jitter-px
             with tempfile.TemporaryDirectory() as tmp:
                 ini = json.loads((seq / "init.json").read_text())
@@ -150,9 +150,8 @@ def main():
                                    for k, v in ini["joints2d"].items()}
                 (Path(tmp) / "init.json").write_text(json.dumps(ini))
                 rj = track_sequence(seq, model=model, progress=False, init=Path(tmp) / "init.json", **kw)
-            ej = evaluate(rj, load_gt(seq / "gt.json"))
-            rows[name].setdefault("jitter", []).append({"mpjpe_mm": ej["mpjpe_mm"], "error_2d_px": ej["error_2d_px"],
-                                                        "frames_under_5px": ej["frames_under_5px"]})
+            ej = evaluate(rj, gt)
+            rows[name].setdefault("jitter", []).append({k: ej[k] for k in ("mpjpe_mm", "error_2d_px", "frames_under_5px")})
         if args.keep:
             from torchtrack.track.run import write_result
             (Path(args.out) / "result").mkdir(parents=True, exist_ok=True)

@@ -108,8 +108,10 @@ class FrameFeatures:
     def has_flow(self) -> bool:
         return self.flow_fw is not None
 
-    # the stacks the cost samples: made once per frame (``prepare``), read by every Objective
-    COST_STACKS = (("gx", "gy", "motion_boundary"), ("flow_fw",), ("flow_bw",))
+    # the stacks the cost samples (edge maps; forward and backward flow): made once per frame
+    # (``prepare``), read by every Objective
+    EDGE_STACK, FLOW_FW, FLOW_BW = ("gx", "gy", "motion_boundary"), ("flow_fw",), ("flow_bw",)
+    COST_STACKS = (EDGE_STACK, FLOW_FW, FLOW_BW)
 
     def stack(self, names) -> torch.Tensor:
         """(1, C, H, W) of the named maps (``flow_fw`` counts as two channels), kept: the maps
@@ -138,9 +140,9 @@ class FrameFeatures:
             ``exp(−(e / fb_threshold)²)`` with e the forward-backward inconsistency
             |flow_fw(p) + flow_bw(p + flow_fw(p))|, zero for points outside the image.
         """
-        fw = self.sample(self.stack(["flow_fw"]), uv_prev)
+        fw = self.sample(self.stack(self.FLOW_FW), uv_prev)
         moved = uv_prev + fw
-        bw = self.sample(self.stack(["flow_bw"]), moved)
+        bw = self.sample(self.stack(self.FLOW_BW), moved)
         e = (fw + bw).norm(dim=-1) / self.config.fb_threshold
         W, H = self.size
         inside = (uv_prev[..., 0] >= 0) & (uv_prev[..., 0] <= W - 1) & (uv_prev[..., 1] >= 0) & (uv_prev[..., 1] <= H - 1)

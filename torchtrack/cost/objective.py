@@ -166,7 +166,7 @@ class Objective:
         self.cfg = config or CostConfig()
         self.rho = robust(self.cfg.robust)
         self.rho_f = robust(self.cfg.robust_flow)
-        self.maps = features.stack(["gx", "gy", "motion_boundary"]).to(model.dtype)
+        self.maps = features.stack(features.EDGE_STACK).to(model.dtype)
         kw = dict(dtype=model.dtype, device=model.device)
         self.prior_mean = None if prior_mean is None else prior_mean.to(**kw)
         self.prior_precision = None if prior_precision is None else prior_precision.to(**kw)

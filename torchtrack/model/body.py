@@ -189,6 +189,7 @@ class BodyModel:
         self._axes = self.chain.axes.to(dtype=dtype, device=self.device)
         self._ancestor = self.chain._dof_ancestor_mask.to(dtype=dtype, device=self.device)  # (Dk, F)
         self._fk = TreeKinematics(self.chain)
+        self._plans: dict = {}                 # image_jacobian's column plans, per column mask
         parts = self.spec["parts"]
         self._part_frame = torch.tensor([f2i[parts[p]["link"]] for p in self.part_names], **kw)
         self._align = torch.tensor([_ALIGN[parts[p]["axis"]] for p in self.part_names], dtype=dtype, **kw)
@@ -524,7 +525,7 @@ class BodyModel:
         those are J's first columns in order, and the shape and bone-length columns' places."""
         cols = torch.ones(self.dim, dtype=torch.bool) if cols is None else cols.cpu()
         key = tuple(cols.tolist())
-        cache = self.__dict__.setdefault("_plans", {})
+        cache = self._plans
         if key not in cache:
             colidx = torch.nonzero(cols).squeeze(1)
             pos = torch.full((self.dim,), -1, dtype=torch.long)

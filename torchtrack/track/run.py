@@ -232,7 +232,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         out["settings"].pop("factor")
     out["evaluations_per_frame"] = []
     writer = None
-    prev_img, pool, prev_pool, last, velocity, pool_score = None, None, None, None, None, None
+    pool, prev_pool, last, velocity, pool_score = None, None, None, None, None
     camd = cam_full.to(dtype=m.dtype)             # the output's pixels: the frames' own
     # small pools are dispatch-bound on one core: the next frame's descriptors are then computed in
     # a background thread on the other, and torch keeps to one thread (``PIPELINE_NODES``)
@@ -251,7 +251,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                 item = next(frames_in, None)
                 if item is None:
                     break
-                full, img, feats = item
+                full, _, feats = item
                 if pool is None:
                     ti = time.perf_counter()
                     # one initialisation for every method: the paper's pool size (or more), cut to k
@@ -299,7 +299,6 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                 out["hypotheses"].append({"cost": r.cost.double().numpy().round(6).tolist(),
                                           "sigmas": r.sigmas.double().numpy().round(5).tolist(),
                                           "x": r.x.double().numpy().round(5).tolist()})
-                prev_img = img
                 out["time_per_frame"].append(round(time.perf_counter() - t0, 4))
                 if overlay:
                     from ..viz import draw_overlay
