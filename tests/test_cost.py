@@ -214,11 +214,44 @@ def test_true_pose_beats_single_joint_perturbations(request, robust, which):
             assert bool(c[j] > c0) or not bool(moved[j]), f"{n}: {c[2 * i:2 * i + 2].tolist()} vs {float(c0)}"
 
 
+def test_hiding_a_limb_costs_more_than_showing_it(scene):
+    """Eq. 5's k: poses that swing the right arm mostly (> 50 % of its front-facing nodes) behind the
+    body cost more than the true pose, whose arm is in view on its own edges, with the body tracker's
+    k = 0.4 (``run.OCCLUSION_DEFAULTS``). With the cost's default k = 0.1 nearly all of them cost
+    less: the tracker then drew fast limbs into hiding (one leg over the other)."""
+    import itertools
+
+    from torchtrack.track.run import OCCLUSION_DEFAULTS
+    m, cam, f, xp, x = scene
+    L = m.layout
+    rows = []
+    for fl, ab, rot in itertools.product(range(-60, 61, 15), range(-30, 31, 10), (-40, 0, 40)):
+        y = x.clone()
+        y[L.index("r_shoulder_flex")], y[L.index("r_shoulder_abd")], y[L.index("r_shoulder_rot")] = fl * D, ab * D, rot * D
+        rows.append(y)
+    X = L.clamp(torch.stack(rows))
+    arm = torch.zeros(m.n_nodes, dtype=torch.bool)
+    for i, n in enumerate(m.part_names):
+        if n in ("r_upper_arm", "r_forearm", "r_hand"):
+            arm |= m.node_part == i
+    cheaper = {}
+    for k in (0.1, OCCLUSION_DEFAULTS["human"]):
+        obj = Objective(m, cam, f, CostConfig(k_occ=k), x_prev=xp[None])
+        c0, r = obj(x[None]), obj.evaluate(X)
+        vis = r.visibility
+        hidden = vis.occluded[:, arm].sum(1) > 0.5 * (~vis.back[:, arm] & ~vis.buried[:, arm]).sum(1)
+        assert int(hidden.sum()) >= 10
+        cheaper[k] = float((r.cost[hidden] < c0).float().mean())
+    assert cheaper[OCCLUSION_DEFAULTS["human"]] == 0.0
+    assert cheaper[0.1] > 0.5
+
+
+@pytest.mark.parametrize("k_occ", [0.1, 0.4])     # the cost's default, and the body tracker's (run.OCCLUSION_DEFAULTS)
 @pytest.mark.parametrize("joint", ["l_elbow_flex", "r_shoulder_abd", "l_hip_flex", "r_knee_flex", "spine_rot",
                                    "root_yaw", "l_shoulder_flex"])
-def test_cost_along_a_joint_is_smooth_with_minimum_at_truth(scene, joint):
+def test_cost_along_a_joint_is_smooth_with_minimum_at_truth(scene, joint, k_occ):
     m, cam, f, xp, x = scene
-    obj = Objective(m, cam, f, x_prev=xp[None])
+    obj = Objective(m, cam, f, CostConfig(k_occ=k_occ), x_prev=xp[None])
     L = m.layout
     deg = torch.arange(-12, 12.5, 1.0)
     X = x.expand(len(deg), -1).clone()

@@ -50,6 +50,17 @@ FLOW_DEFAULTS = {"arm": ("ultrafast", None), "human": ("medium", 0)}
 # (0.5 and 2 worse); the real NTU clip's drinking arm is followed further (by eye).
 POSE_DEFAULTS = {"arm": 0.3, "human": 1.0}
 
+# k of eq. 5 (``CostConfig.k_occ``: an occluded node costs k ν_node, k < 1) per model kind, for
+# tracking (and an arm's initialisation; a body's keeps the cost's default 0.1: at 0.4 the
+# proportions test's forearm came out 5.3 % off). At 0.1 hiding a limb behind another part cost
+# almost nothing, and fast limbs were "tracked" into hiding (one leg drawn over the other, the real
+# leg left unexplained). Measured in session 9 with scripts/track_set.py --set all --jitter 1 (15
+# body sequences, 4 arm sequences, each tracked twice): k = 0.1 / 0.4 gave bodies 138.1 / 134.2 mm,
+# 8.64 / 7.48 px, 43 / 55 % of frames under 5 px (0.6: 137.8 mm, 7.78 px, 60 %); arms k = 0.1 / 0.6
+# 60.0 / 53.6 mm, 3.93 / 3.40 px (0.4: 59.3 mm). The body keeps 0.4: at 0.6 nodes passing behind
+# the other leg make a knee's cost jump by 37 % of its range in one degree (tests/test_cost.py).
+OCCLUSION_DEFAULTS = {"arm": 0.6, "human": 0.4}
+
 # frames with a longer side above this are tracked resampled to it (``track_sequence(max_size=)``;
 # 0: at their own size). Off by default: on five motion-capture clips rendered at 1280x960, tracking
 # resampled to 640x480 was 1.8x faster but less accurate (mean MPJPE 93.6 -> 103.6 mm, 2D error
@@ -112,6 +123,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
                    flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float | None = None, memory: float = 0.0, jumps: int = 0,
                    pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
+                   k_occ: float | None = None,
                    pipeline: bool | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
@@ -124,6 +136,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``pose_sigma``: σ (radians) of the cost's pull of the joint angles to the rest pose
     (``CostConfig.pose_sigma``; default ``POSE_DEFAULTS`` per model kind: 0.3 for an arm, 1 for a
     body; or ``cost``'s when ``cost`` is given).
+    ``k_occ``: eq. 5's k, an occluded node costs k ν_node (``CostConfig.k_occ``; default
+    ``OCCLUSION_DEFAULTS`` per model kind: 0.6 for an arm, 0.4 for a body; or ``cost``'s).
     ``max_size``: frames whose longer side exceeds this many pixels are tracked resampled to it
     (the camera and clicks with them; ``joints2d`` and the overlay stay in the frames' own pixels;
     0, the default: track at full size; see ``MAX_SIZE``).
@@ -147,6 +161,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--flow-refinement", flow_refinement is None or flow_refinement >= 0, flow_refinement),
               ("--pf-start", pf_start in ("best", "pool"), pf_start),
               ("--pose-sigma", pose_sigma is None or pose_sigma >= 0, pose_sigma),
+              ("--k-occ", k_occ is None or k_occ >= 0, k_occ),
               ("--max-size", isinstance(max_size, int) and max_size >= 0, max_size)]
     for opt, ok, v in checks:
         if not ok or (isinstance(v, float) and v != v):
@@ -190,9 +205,13 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         flow_preset, default_refinement = FLOW_DEFAULTS[kind]
         flow_refinement = default_refinement if flow_refinement is None else flow_refinement
     if cost is None:
-        cost = CostConfig(pose_sigma=POSE_DEFAULTS[kind] if pose_sigma is None else pose_sigma)
-    elif pose_sigma is not None:
-        cost = replace(cost, pose_sigma=pose_sigma)
+        cost = CostConfig(pose_sigma=POSE_DEFAULTS[kind] if pose_sigma is None else pose_sigma,
+                          k_occ=OCCLUSION_DEFAULTS[kind] if k_occ is None else k_occ)
+    else:
+        if pose_sigma is not None:
+            cost = replace(cost, pose_sigma=pose_sigma)
+        if k_occ is not None:
+            cost = replace(cost, k_occ=k_occ)
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
                     dynamics=dynamics, memory=memory, jumps=jumps)
@@ -220,6 +239,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
                         "factor": cfg.factor, "iterations": cfg.iterations, "velocity": cfg.velocity, "seed": seed,
                         "frames": [rng.start, rng.stop], "robust": cost.robust, "pose_sigma": cost.pose_sigma,
+                        "k_occ": cost.k_occ,
                         "flow_preset": flow_preset, "flow_refinement": flow_refinement, "dynamics": dynamics, "memory": memory, "jumps": jumps,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size)}}
@@ -261,7 +281,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         pool, info = init_cache[key]
                         pool = pool.clone()
                     else:
-                        pool, info = initialize_from_clicks(m, cam, feats, ini, k=k_init, body_clicks=body_clicks)
+                        pool, info = initialize_from_clicks(m, cam, feats, ini, k=k_init, body_clicks=body_clicks,
+                                                            cost=CostConfig(k_occ=cost.k_occ) if kind == "arm" else None)
                         if init_cache is not None:
                             init_cache[key] = (pool.clone(), info)
                     if not particle:
