@@ -290,6 +290,13 @@ class BodyProblem:
 
     def __init__(self, objective, edge_only: bool = False):
         self.obj, self.edge_only = objective, edge_only
+        self._fidx = None                      # (free mask, its version, its index), made once
+
+    def _free_index(self, free: torch.Tensor, device) -> torch.Tensor:
+        c = self._fidx
+        if c is None or c[0] is not free or c[1] != free._version:
+            c = self._fidx = (free, free._version, torch.nonzero(free.to(device)).squeeze(1))
+        return c[2]
 
     def cost(self, x):
         return self.obj(x, edge_only=self.edge_only)
@@ -323,5 +330,5 @@ class BodyProblem:
             H = H + weighted_gram(Fl.batch.repeat_interleave(3), rows, w, B)
         g, H = g / N, H / N
         gp, hp = obj.prior_gradient_hessian(x)
-        fidx = torch.nonzero(free.to(x.device)).squeeze(1)
+        fidx = self._free_index(free, x.device)
         return res.cost, g + gp.index_select(1, fidx), H + torch.diag_embed(hp.index_select(1, fidx))

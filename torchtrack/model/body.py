@@ -190,6 +190,7 @@ class BodyModel:
         self._ancestor = self.chain._dof_ancestor_mask.to(dtype=dtype, device=self.device)  # (Dk, F)
         self._fk = TreeKinematics(self.chain)
         self._plans: dict = {}                 # image_jacobian's column plans, per column mask
+        self._plan_last = None                 # (mask tensor, its version, its plan) of the last call
         parts = self.spec["parts"]
         self._part_frame = torch.tensor([f2i[parts[p]["link"]] for p in self.part_names], **kw)
         self._align = torch.tensor([_ALIGN[parts[p]["axis"]] for p in self.part_names], dtype=dtype, **kw)
@@ -523,6 +524,10 @@ class BodyModel:
         """Where the columns ``cols`` (D,) bool (None: all) go in J, made once per mask: their
         count, the kinematic columns among them (device index or None) and their places, whether
         those are J's first columns in order, and the shape and bone-length columns' places."""
+        last = self._plan_last                         # the same mask tensor as last time: no copy to the CPU
+        if last is not None and last[0] is cols and (cols is None or last[1] == cols._version):
+            return last[2]
+        mask = cols
         cols = torch.ones(self.dim, dtype=torch.bool) if cols is None else cols.cpu()
         key = tuple(cols.tolist())
         cache = self._plans
@@ -541,6 +546,7 @@ class BodyModel:
                           "kin_identity": len(kpos) == len(colidx) and bool((kpos == torch.arange(len(kpos))).all()),
                           "shape_pos": shape_pos, "bone_pos": bone_pos,
                           "any_shape": bool((shape_pos >= 0).any() or (bone_pos >= 0).any())}
+        self._plan_last = (mask, None if mask is None else mask._version, cache[key])
         return cache[key]
 
     def image_jacobian(self, x: torch.Tensor, camera, cols: torch.Tensor | None = None):

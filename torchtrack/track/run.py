@@ -205,13 +205,13 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         flow_preset, default_refinement = FLOW_DEFAULTS[kind]
         flow_refinement = default_refinement if flow_refinement is None else flow_refinement
     if cost is None:
-        cost = CostConfig(pose_sigma=POSE_DEFAULTS[kind] if pose_sigma is None else pose_sigma,
-                          k_occ=OCCLUSION_DEFAULTS[kind] if k_occ is None else k_occ)
-    else:
-        if pose_sigma is not None:
-            cost = replace(cost, pose_sigma=pose_sigma)
-        if k_occ is not None:
-            cost = replace(cost, k_occ=k_occ)
+        cost = CostConfig(pose_sigma=POSE_DEFAULTS[kind], k_occ=OCCLUSION_DEFAULTS[kind])
+    if pose_sigma is not None:
+        cost = replace(cost, pose_sigma=pose_sigma)
+    if k_occ is not None:
+        cost = replace(cost, k_occ=k_occ)
+    # the initialisation's cost: an arm's takes the tracking k, a body's keeps the defaults (k = 0.1)
+    init_cost = CostConfig(k_occ=cost.k_occ) if kind == "arm" else None
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
                     dynamics=dynamics, memory=memory, jumps=jumps)
@@ -276,13 +276,13 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     ti = time.perf_counter()
                     # one initialisation for every method: the paper's pool size (or more), cut to k
                     k_init = max(cfg.hypotheses, d["hypotheses"])
-                    key = (name, k_init, rng.start)
+                    key = (name, k_init, rng.start, None if init_cost is None else init_cost.k_occ)
                     if init_cache is not None and key in init_cache:
                         pool, info = init_cache[key]
                         pool = pool.clone()
                     else:
                         pool, info = initialize_from_clicks(m, cam, feats, ini, k=k_init, body_clicks=body_clicks,
-                                                            cost=CostConfig(k_occ=cost.k_occ) if kind == "arm" else None)
+                                                            cost=init_cost)
                         if init_cache is not None:
                             init_cache[key] = (pool.clone(), info)
                     if not particle:
