@@ -4,6 +4,7 @@ import torch
 from helpers import random_pose
 
 from torchtrack import BodyModel, Camera, InputError
+from torchtrack.model.body import RigidRows
 
 
 def camera64():
@@ -60,6 +61,58 @@ def test_column_selection_and_batch_match_full(human64):
     for b in range(3):
         uv1, _, J1, _ = m.image_jacobian(x[b:b + 1], cam)
         assert torch.allclose(uv1[0], uv[b]) and torch.allclose(J1[0], J[b], atol=1e-12)
+
+
+@pytest.mark.parametrize("cols", ["x_a", "joint", "x_i", None])
+def test_image_jacobian_rows_match_full_and_finite_differences(human64, cols):
+    """Rows at chosen (hypothesis, node) pairs and at points between grid-edge nodes: equal to the
+    full J's rows (kinematic columns: their own path; shape columns: the full J indexed), and the
+    blended rows to finite differences of the blended image points."""
+    m = human64
+    cam = camera64()
+    g = torch.Generator().manual_seed(4)
+    x = random_pose(m, g, batch=3)
+    mask = None if cols is None else m.layout.mask(cols)
+    _, _, J, _ = m.image_jacobian(x, cam, cols=mask)
+    st = m(x)
+    R = 200
+    b = torch.randint(0, 3, (R,), generator=g)
+    n = torch.randint(0, m.n_nodes, (R,), generator=g)
+    rows = m.image_jacobian_rows(x, st, cam, b, n, mask)
+    assert isinstance(rows, RigidRows) == (cols in ("x_a", "joint"))     # kinematic columns: factored
+    dense = rows.dense() if isinstance(rows, RigidRows) else rows
+    assert torch.allclose(dense, J[b, n], atol=1e-12)
+    ea, eb = m.rim_edges
+    e = torch.randint(0, ea.numel(), (R,), generator=g)
+    na, nb = ea[e], eb[e]
+    assert bool((m.node_part[na] == m.node_part[nb]).all())       # a grid edge lies on one part
+    t = torch.rand(R, generator=g, dtype=x.dtype)
+    Jt = m.image_jacobian_rows(x, st, cam, b, na, mask, nb, t)
+    if isinstance(Jt, RigidRows):
+        # g and H gathered per part in 6-space equal Σ gw Jᵀ and Σ hw J Jᵀ of the dense scalar rows
+        d = torch.randn(R, 2, generator=g, dtype=x.dtype)
+        scalar = Jt.combine((d.unsqueeze(1) @ Jt.M).squeeze(1))
+        gw, hw = torch.randn(R, generator=g, dtype=x.dtype), torch.rand(R, generator=g, dtype=x.dtype)
+        gg, HH = scalar.gradient_hessian(gw, hw)
+        Js = scalar.dense()                                          # (R, Dc)
+        for k in range(3):
+            sel = b == k
+            assert torch.allclose(gg[k], (gw[sel, None] * Js[sel]).sum(0), atol=1e-9)
+            assert torch.allclose(HH[k], Js[sel].T @ (hw[sel, None] * Js[sel]), atol=1e-9)
+        Jt = Jt.dense()
+    assert torch.allclose(Jt, (1 - t)[:, None, None] * J[b, na] + t[:, None, None] * J[b, nb], atol=1e-12)
+    if cols == "x_a":                                             # against the map itself
+        colidx = torch.nonzero(mask).squeeze(1)
+        h = 1e-6
+
+        def pts(xx):
+            uv = cam.project(m(xx, cache=False).nodes)[0]
+            return (1 - t)[:, None] * uv[b, na] + t[:, None] * uv[b, nb]
+        for j in range(0, len(colidx), 5):
+            d = torch.zeros_like(x)
+            d[:, colidx[j]] = h
+            fd = (pts(x + d) - pts(x - d)) / (2 * h)
+            assert torch.allclose(Jt[..., j], fd, atol=2e-5), m.layout.names[int(colidx[j])]
 
 
 def test_part_jacobian_matches_finite_differences(human64):

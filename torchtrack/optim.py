@@ -38,6 +38,7 @@ from typing import Callable
 import torch
 
 from .cost.robust import robust as robust_fn
+from .model.body import RigidRows
 
 STATUS = {0: "running", 1: "gtol", 2: "xtol", 3: "ftol", 4: "max_iter", 5: "lambda_max", 6: "nonfinite"}
 RUNNING, GTOL, XTOL, FTOL, MAX_ITER, LAMBDA_MAX, NONFINITE = range(7)
@@ -308,26 +309,43 @@ class BodyProblem:
         g = x.new_zeros(B, F)
         H = x.new_zeros(B, F, F)
         E = res.edge
-        if E.jacobian is not None and E.jacobian.shape[0]:
+        if E.rows is not None and E.rows.shape[0]:
             a = E.assoc
             R = obj.rho(E.residual ** 2, cfg.sigma_edge, cfg.nu)
             e = E.residual
             gk = a.per_node(E.coeff * R.d1 * e)                     # Σ_a π ρ' e, per rim point
             hk = a.per_node(E.coeff * (R.d1 + 2 * R.d2 * e * e).clamp_min(0))
-            Jk = E.jacobian                                         # (K, F)
-            g.index_add_(0, a.batch, Jk * gk[:, None])
-            H = H + weighted_gram(a.batch, Jk, hk, B)
+            if isinstance(E.rows, RigidRows):                       # per part, in 6-space first
+                ge, He = E.rows.gradient_hessian(gk, hk)
+                g, H = g + ge, H + He
+            else:
+                Jk = E.rows                                         # (K, F)
+                g.index_add_(0, a.batch, Jk * gk[:, None])
+                H = H + weighted_gram(a.batch, Jk, hk, B)
         Fl = res.flow
-        if Fl is not None and Fl.jacobian is not None and Fl.batch.numel():
+        if Fl is not None and Fl.rows is not None and Fl.batch.numel():
             r = Fl.residual
             s = (r * r).sum(-1)
             R = obj.rho_f(s, cfg.sigma_flow, cfg.nu)
-            Jr = (Fl.jacobian * r.unsqueeze(-1)).sum(1)              # (M, F): Jᵀ r
-            g.index_add_(0, Fl.batch, Jr * (Fl.coeff * R.d1)[:, None])
-            # κ [ρ' JᵀJ + 2 ρ''₊ (Jᵀr)(Jᵀr)ᵀ]: three rows per node (the two of J, and Jᵀr)
-            rows = torch.stack([Fl.jacobian[:, 0], Fl.jacobian[:, 1], Jr], 1).reshape(-1, F)
-            w = torch.stack([Fl.coeff * R.d1, Fl.coeff * R.d1, 2 * Fl.coeff * R.d2.clamp_min(0)], 1).reshape(-1)
-            H = H + weighted_gram(Fl.batch.repeat_interleave(3), rows, w, B)
+            # κ [ρ' JᵀJ + 2 ρ''₊ (Jᵀr)(Jᵀr)ᵀ]: three rows per node (the two of J, and Jᵀr), the
+            # gradient κ ρ' Jᵀr on the third
+            w1, w3 = Fl.coeff * R.d1, 2 * Fl.coeff * R.d2.clamp_min(0)
+            if isinstance(Fl.rows, RigidRows):
+                Mf = Fl.rows.M                                      # (M, 2, 6)
+                Mr = (Mf * r.unsqueeze(-1)).sum(1)                  # (M, 6): Jᵀ r's factor
+                rows3 = Fl.rows.combine(torch.stack([Mf[:, 0], Mf[:, 1], Mr], 1).reshape(-1, 6),
+                                        Fl.rows.group.repeat_interleave(3))
+                zero = torch.zeros_like(w1)
+                gf, Hf = rows3.gradient_hessian(torch.stack([zero, zero, w1], 1).reshape(-1),
+                                                torch.stack([w1, w1, w3], 1).reshape(-1))
+                g, H = g + gf, H + Hf
+            else:
+                Jf = Fl.rows
+                Jr = (Jf * r.unsqueeze(-1)).sum(1)                  # (M, F): Jᵀ r
+                g.index_add_(0, Fl.batch, Jr * w1[:, None])
+                rows = torch.stack([Jf[:, 0], Jf[:, 1], Jr], 1).reshape(-1, F)
+                w = torch.stack([w1, w1, w3], 1).reshape(-1)
+                H = H + weighted_gram(Fl.batch.repeat_interleave(3), rows, w, B)
         g, H = g / N, H / N
         gp, hp = obj.prior_gradient_hessian(x)
         fidx = self._free_index(free, x.device)

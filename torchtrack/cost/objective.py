@@ -41,6 +41,7 @@ import torch
 from ..camera import Camera
 from ..image import FrameFeatures
 from ..model import BodyModel
+from ..model.body import RigidRows
 from .association import EdgeAssociation, associate_edges
 from .robust import robust
 from .visibility import RimPoints, Visibility, node_visibility, rim_points
@@ -105,15 +106,21 @@ class EdgeBlock:
         residual: (C,) e_ia at the linearisation point (signed pixels along the normal), one per
             candidate; ``assoc.owner`` maps candidates to their contour node.
         coeff: (C,) c_i π_ia; the term is ½ Σ coeff ρ(e²) plus constants.
-        jacobian: (K, Dc) ∂e/∂x per rim point (the same for all its candidates), or None.
+        rows: ∂e/∂x per rim point (the same for all its candidates), or None: a (K, Dc) tensor,
+            or ``RigidRows`` (factored per part; kinematic columns) whose ``dense()`` is that tensor.
         rim: the K rim points (``RimPoints``) the candidates belong to.
+        jacobian: (K, Dc), ``rows`` as a tensor (formed on first use).
     """
 
     assoc: EdgeAssociation
     residual: torch.Tensor
     coeff: torch.Tensor
-    jacobian: torch.Tensor | None = None
+    rows: "torch.Tensor | RigidRows | None" = None
     rim: RimPoints | None = None
+
+    @property
+    def jacobian(self) -> torch.Tensor | None:
+        return _dense(self, "rows")
 
 
 @dataclass
@@ -122,14 +129,28 @@ class FlowBlock:
 
     Attributes:
         batch, node: (M,) indices; residual: (M, 2); coeff: (M,) λ_f κ (flow consistency);
-        jacobian: (M, 2, Dc) ∂(r̄ − r)/∂x = −∂r/∂x, or None.
+        rows: ∂(r̄ − r)/∂x = −∂r/∂x, or None: a (M, 2, Dc) tensor or ``RigidRows``.
+        jacobian: (M, 2, Dc), ``rows`` as a tensor (formed on first use).
     """
 
     batch: torch.Tensor
     node: torch.Tensor
     residual: torch.Tensor
     coeff: torch.Tensor
-    jacobian: torch.Tensor | None = None
+    rows: "torch.Tensor | RigidRows | None" = None
+
+    @property
+    def jacobian(self) -> torch.Tensor | None:
+        return _dense(self, "rows")
+
+
+def _dense(block, name: str):
+    """A block's Jacobian rows as a tensor, ``RigidRows`` made dense once."""
+    v = getattr(block, name)
+    if isinstance(v, RigidRows):
+        v = v.dense()
+        setattr(block, name, v)
+    return v
 
 
 @dataclass
@@ -224,12 +245,8 @@ class Objective:
         x = m._check(x)
         B, N = x.shape[0], m.n_nodes
         self.evaluations += B
-        if linearize:
-            uv, depth, J, st = m.image_jacobian(x, cam, cols=cols)
-        else:
-            st = m(x)
-            uv, depth = cam.project(st.nodes)
-            J = None
+        st = m(x)
+        uv, depth = cam.project(st.nodes)
         buried = m.inside_neighbours(x, st)
         vis = node_visibility(st.nodes, st.normals, uv, depth, m, cam, cfg.occlusion_scale, cfg.occlusion_tol, buried)
 
@@ -263,10 +280,12 @@ class Objective:
         p = 0.5 * (assoc.per_node(pi * r) + const)                                  # (K,)
         edge = x.new_zeros(B).index_add_(0, b, p)
         edge_blk = EdgeBlock(assoc, e, coeff, None, rim)
-        if J is not None:
-            t = rim.t[:, None, None]
-            Jr = torch.rsub(t, 1) * J[b, rim.node_a] + t * J[b, rim.node_b]                   # (K, 2, Dc), t held fixed
-            edge_blk.jacobian = -(d.unsqueeze(1) @ Jr).squeeze(1)                  # (K, Dc), per rim point
+        if linearize:                            # J only at the rows used (m.image_jacobian_rows)
+            Jr = m.image_jacobian_rows(x, st, cam, b, rim.node_a, cols, rim.node_b, rim.t)    # (K, 2, Dc), t held fixed
+            if isinstance(Jr, RigidRows):                                           # e = dᵀ(target − uv): −dᵀ M
+                edge_blk.rows = Jr.combine(-(d.unsqueeze(1) @ Jr.M).squeeze(1))      # (K, 6) factors
+            else:
+                edge_blk.rows = -(d.unsqueeze(1) @ Jr).squeeze(1)                  # (K, Dc), per rim point
 
         n_bf = vis.back.sum(-1).to(x.dtype)
         n_occ = vis.occluded.sum(-1).to(x.dtype)
@@ -284,7 +303,9 @@ class Objective:
             wf = cfg.flow_weight * self.flow_conf[pb, nj]
             q = 0.5 * wf * self.rho_f((res * res).sum(-1), cfg.sigma_flow, cfg.nu).rho
             terms["flow"] = x.new_zeros(B).index_add_(0, bj, q) / N
-            flow_blk = FlowBlock(bj, nj, res, wf, None if J is None else -J[bj, nj])
+            Jf = m.image_jacobian_rows(x, st, cam, bj, nj, cols) if linearize else None
+            flow_blk = FlowBlock(bj, nj, res, wf, Jf.combine(-Jf.M) if isinstance(Jf, RigidRows) else
+                                 (None if Jf is None else -Jf))
         terms["prior"] = self.prior(x)
         cost = sum(terms.values())
         return CostResult(cost, terms, vis, edge_blk, flow_blk, N, self.rho_out, cols, st)

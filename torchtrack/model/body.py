@@ -18,7 +18,7 @@ Jacobians compose from these analytically, per part, in batched tensors.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import pytorch_kinematics as pk
 import torch
@@ -122,6 +122,72 @@ class BodyState:
     joints: torch.Tensor
     frames: torch.Tensor
     local: torch.Tensor
+    spatial: dict = field(default_factory=dict, repr=False)   # cols plan id → (B, P, 6, k), made on demand
+
+
+@dataclass
+class RigidRows:
+    """Jacobian rows of points that move with a part, held factored: row r is M[r] S[group[r]].
+
+    Attributes:
+        M: (R, ..., 6) each row's factor on its part's twist (``[A, r × A]`` of an image point,
+            or a combination of those rows, e.g. dᵀ[A, r × A] for an edge residual).
+        group: (R,) long, hypothesis · P + part of each row.
+        S: (B P, 6, k) the parts' twist Jacobians on the k kinematic columns.
+        batch_size: B.
+        kpos: (k,) long, the kinematic columns' places among the n columns, or None when they are
+            the n columns in order.
+        n: Dc, the columns of the dense rows.
+    """
+
+    M: torch.Tensor
+    group: torch.Tensor
+    S: torch.Tensor
+    batch_size: int
+    kpos: torch.Tensor | None
+    n: int
+
+    @property
+    def shape(self) -> tuple:
+        return tuple(self.M.shape[:-1]) + (self.n,)
+
+    def combine(self, M: torch.Tensor, group: torch.Tensor | None = None) -> "RigidRows":
+        """Rows with new factors M (R', ..., 6) (linear maps of the old rows) on the same parts:
+        the old groups, or ``group`` (R',)."""
+        return RigidRows(M, self.group if group is None else group, self.S, self.batch_size, self.kpos, self.n)
+
+    def _columns(self, k_last: torch.Tensor, lead: tuple) -> torch.Tensor:
+        if self.kpos is None:
+            return k_last
+        out = k_last.new_zeros(lead + (self.n,))
+        out[..., self.kpos] = k_last
+        return out
+
+    def dense(self) -> torch.Tensor:
+        """(R, ..., Dc) the rows themselves."""
+        R = self.M.shape[0]
+        Mf = self.M.reshape(R, -1, 6)
+        Jk = torch.bmm(Mf, self.S.index_select(0, self.group)).view(tuple(self.M.shape[:-1]) + (-1,))
+        return self._columns(Jk, tuple(self.M.shape[:-1]))
+
+    def gradient_hessian(self, gw: torch.Tensor, hw: torch.Tensor):
+        """Σ_r gw_r J_rᵀ and Σ_r hw_r J_r J_rᵀ per hypothesis for scalar rows (M: (R, 6)),
+        gw and hw (R,) → g (B, Dc), H (B, Dc, Dc). The sums run over each part in 6-space first
+        (a 6-vector and a 6 × 6 block per part), then S maps them once per part."""
+        G, k = self.S.shape[0], self.S.shape[-1]
+        B, m = self.batch_size, self.M
+        g6 = m.new_zeros(G, 6).index_add_(0, self.group, m * gw[:, None])
+        q6 = m.new_zeros(G, 36).index_add_(0, self.group, (m.unsqueeze(-1) * (m * hw[:, None]).unsqueeze(1)).view(-1, 36))
+        St = self.S.transpose(1, 2)                                               # (G, k, 6)
+        g = (St @ g6.unsqueeze(-1)).view(B, -1, k).sum(1)                         # (B, k)
+        H = (St @ q6.view(G, 6, 6) @ self.S).view(B, -1, k, k).sum(1)             # (B, k, k)
+        if self.kpos is None:
+            return g, H
+        go = g.new_zeros(B, self.n)
+        go[:, self.kpos] = g
+        Ho = H.new_zeros(B, self.n, self.n)
+        Ho[:, self.kpos.unsqueeze(-1), self.kpos] = H
+        return go, Ho
 
 
 @fused
@@ -548,6 +614,52 @@ class BodyModel:
                           "any_shape": bool((shape_pos >= 0).any() or (bone_pos >= 0).any())}
         self._plan_last = (mask, None if mask is None else mask._version, cache[key])
         return cache[key]
+
+    def image_jacobian_rows(self, x: torch.Tensor, st: BodyState, camera, batch: torch.Tensor, node: torch.Tensor,
+                            cols: torch.Tensor | None = None, node_b: torch.Tensor | None = None,
+                            t: torch.Tensor | None = None):
+        """The image Jacobian of some nodes only: rows of ``image_jacobian``'s J.
+
+        Args:
+            x: (B, D); st: ``forward(x)``.
+            batch, node: (R,) long, the hypothesis and node of each row.
+            cols: (D,) bool mask of the columns wanted (default all).
+            node_b, t: (R,) long and (R,): rows for the points between ``node`` and ``node_b``
+                (a grid edge of one part), ``(1 − t) J[node] + t J[node_b]`` with t held fixed.
+
+        Returns:
+            ``RigidRows`` (J = M S of each row's part, never formed unless asked: ``dense()``)
+            when ``cols`` are all kinematic (tracking's x_a), else the dense (R, 2, Dc) rows of
+            the full J (shape or bone-length columns). Both equal ``image_jacobian(x, camera,
+            cols)[2][batch, node]``.
+
+        The cost needs J only at its contour and visible interior nodes (about 40 % of them), and
+        g and H only through Jᵀ(·) and Jᵀ W J: a node moves with its part, J = M S with M = [A, r×A]
+        (2, 6) of the node and S (6, k) the part's twist Jacobian, so g and H gather per part in
+        6-vectors and 6 × 6 blocks (``RigidRows.gradient_hessian``) before S is applied once.
+        """
+        plan = self._column_plan(cols)
+        if plan["any_shape"] or plan["kin_sel"] is None:
+            J = self.image_jacobian(x, camera, cols)[2]
+            Jr = J[batch, node]
+            return Jr if node_b is None else torch.lerp(Jr, J[batch, node_b], t[:, None, None])
+        S = st.spatial.get(id(plan))
+        if S is None:                                               # once per state and column mask
+            Sk = self._spatial_jacobian(st.frames, self._part_frame)[..., plan["kin_sel"]]  # (B, P, 6, k)
+            S = st.spatial[id(plan)] = Sk.reshape(-1, 6, Sk.shape[-1])                       # (B P, 6, k)
+        part = self.node_part[node]
+        origin = st.part_poses[batch, part, :3, 3]                                     # (R, 3)
+
+        def motion(n):                                              # (R, 2, 6): [A, r × A] per row
+            X = st.nodes[batch, n]
+            A = camera.project_jacobian(X)
+            return torch.cat([A, torch.cross((X - origin).unsqueeze(1).expand_as(A), A, dim=-1)], dim=-1)
+
+        M = motion(node)
+        if node_b is not None:
+            M = torch.lerp(M, motion(node_b), t[:, None, None])
+        return RigidRows(M, batch * len(self.part_slices) + part, S, x.shape[0],
+                         None if plan["kin_identity"] else plan["kpos"], plan["n"])
 
     def image_jacobian(self, x: torch.Tensor, camera, cols: torch.Tensor | None = None):
         """Image points of the nodes and their Jacobian with respect to x.
