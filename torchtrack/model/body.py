@@ -122,7 +122,7 @@ class BodyState:
     joints: torch.Tensor
     frames: torch.Tensor
     local: torch.Tensor
-    spatial: dict = field(default_factory=dict, repr=False)   # cols plan id → (B, P, 6, k), made on demand
+    spatial: dict = field(default_factory=dict, repr=False)   # Jacobians made on demand, per column plan
 
 
 @dataclass
@@ -639,8 +639,10 @@ class BodyModel:
         6-vectors and 6 × 6 blocks (``RigidRows.gradient_hessian``) before S is applied once.
         """
         plan = self._column_plan(cols)
-        if plan["any_shape"] or plan["kin_sel"] is None:
-            J = self.image_jacobian(x, camera, cols)[2]
+        if plan["any_shape"] or plan["kin_sel"] is None:                # once per state and column mask
+            J = st.spatial.get(("dense", id(plan)))
+            if J is None:
+                J = st.spatial[("dense", id(plan))] = self.image_jacobian(x, camera, cols, st)[2]
             Jr = J[batch, node]
             return Jr if node_b is None else torch.lerp(Jr, J[batch, node_b], t[:, None, None])
         S = st.spatial.get(id(plan))
@@ -661,20 +663,22 @@ class BodyModel:
         return RigidRows(M, batch * len(self.part_slices) + part, S, x.shape[0],
                          None if plan["kin_identity"] else plan["kpos"], plan["n"])
 
-    def image_jacobian(self, x: torch.Tensor, camera, cols: torch.Tensor | None = None):
+    def image_jacobian(self, x: torch.Tensor, camera, cols: torch.Tensor | None = None,
+                       state: BodyState | None = None):
         """Image points of the nodes and their Jacobian with respect to x.
 
         Args:
             x: (B, D).
             camera: ``torchtrack.camera.Camera``.
             cols: (D,) bool mask of the columns wanted (default all); tracking passes x_a only.
+            state: ``forward(x)`` if already made.
 
         Returns:
             uv (B, N, 2), depth (B, N), J (B, N, 2, Dc), and the ``BodyState``.
         """
         x = self._check(x)
         plan = self._column_plan(cols)
-        st = self.forward(x)
+        st = self.forward(x) if state is None else state
         uv, depth = camera.project(st.nodes)
         A = camera.project_jacobian(st.nodes)                        # (B, N, 2, 3)
         B, N = uv.shape[:2]
