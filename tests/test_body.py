@@ -99,6 +99,15 @@ def test_image_jacobian_rows_match_full_and_finite_differences(human64, cols):
             sel = b == k
             assert torch.allclose(gg[k], (gw[sel, None] * Js[sel]).sum(0), atol=1e-9)
             assert torch.allclose(HH[k], Js[sel].T @ (hw[sel, None] * Js[sel]), atol=1e-9)
+        # kinematic columns scattered among others (kpos): zero elsewhere, the same values
+        k = Jt.S.shape[-1]
+        kpos = torch.randperm(k + 3, generator=g)[:k]
+        spread = RigidRows(scalar.M, scalar.group, scalar.S, 3, kpos, k + 3)
+        Jsp = spread.dense()
+        assert torch.equal(Jsp[:, kpos], Js) and int((Jsp != 0).sum()) == int((Js != 0).sum())
+        g2, H2 = spread.gradient_hessian(gw, hw)
+        assert torch.allclose(g2[:, kpos], gg) and torch.allclose(H2[:, kpos.unsqueeze(-1), kpos], HH)
+        assert float(H2.abs().sum()) == pytest.approx(float(HH.abs().sum()))
         Jt = Jt.dense()
     assert torch.allclose(Jt, (1 - t)[:, None, None] * J[b, na] + t[:, None, None] * J[b, nb], atol=1e-12)
     if cols == "x_a":                                             # against the map itself
