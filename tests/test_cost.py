@@ -343,6 +343,36 @@ def test_linearised_residual_jacobians_match_finite_differences(scene):
     assert torch.allclose(E.residual, (a.direction[a.owner] * (tgt - a.uv[a.owner])).sum(-1), atol=1e-9)
 
 
+def test_per_part_normal_equations_match_the_dense_jacobian(scene):
+    """BodyProblem.linearize's g and H from the factored rows (gathered per part in 6-space)
+    equal those from the dense Jacobian rows, float64, for a pool of perturbed poses."""
+    from torchtrack.model.body import RigidRows
+    from torchtrack.optim import BodyProblem
+    m64 = BodyModel("human", dtype=torch.float64)
+    _, cam, f, xp, x = scene
+    cam = cam.to(dtype=torch.float64)
+    obj = Objective(m64, cam, f, x_prev=xp[None].double())
+    g = torch.Generator().manual_seed(3)
+    L = m64.layout
+    X = L.clamp(x.double().expand(4, -1) + 0.05 * torch.randn(4, L.dim, generator=g, dtype=torch.float64)
+                * L.mask("joint"))
+    free = L.mask("x_a")
+    prob = BodyProblem(obj)
+    res = obj.evaluate(X, linearize=True, cols=free)
+    assert isinstance(res.edge.rows, RigidRows) and isinstance(res.flow.rows, RigidRows)
+    c1, g1, H1 = prob.linearize(X, free)
+    ev = obj.evaluate
+
+    def dense(*a, **k):
+        r = ev(*a, **k)
+        r.edge.rows, r.flow.rows = r.edge.jacobian, r.flow.jacobian
+        return r
+    obj.evaluate = dense
+    c2, g2, H2 = prob.linearize(X, free)
+    assert torch.equal(c1, c2)
+    assert torch.allclose(g1, g2, rtol=1e-10, atol=1e-12) and torch.allclose(H1, H2, rtol=1e-10, atol=1e-12)
+
+
 def test_cost_of_a_frame_without_edges_is_finite():
     """A blank frame (no edge candidate anywhere, e.g. a limb over a plain wall): every contour
     node takes the outlier option; the cost and its linearisation stay finite (this used to fail

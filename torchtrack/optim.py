@@ -335,10 +335,8 @@ class BodyProblem:
                 Mr = (Mf * r.unsqueeze(-1)).sum(1)                  # (M, 6): Jᵀ r's factor
                 rows3 = Fl.rows.combine(torch.stack([Mf[:, 0], Mf[:, 1], Mr], 1).reshape(-1, 6),
                                         Fl.rows.group.repeat_interleave(3))
-                zero = torch.zeros_like(w1)
-                gf, Hf = rows3.gradient_hessian(torch.stack([zero, zero, w1], 1).reshape(-1),
-                                                torch.stack([w1, w1, w3], 1).reshape(-1))
-                g, H = g + gf, H + Hf
+                _, Hf = rows3.gradient_hessian(None, torch.stack([w1, w1, w3], 1).reshape(-1))
+                g, H = g + Fl.rows.combine(Mr).gradient(w1), H + Hf
             else:
                 Jf = Fl.rows
                 Jr = (Jf * r.unsqueeze(-1)).sum(1)                  # (M, F): Jᵀ r

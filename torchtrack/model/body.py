@@ -170,24 +170,31 @@ class RigidRows:
         Jk = torch.bmm(Mf, self.S.index_select(0, self.group)).view(tuple(self.M.shape[:-1]) + (-1,))
         return self._columns(Jk, tuple(self.M.shape[:-1]))
 
-    def gradient_hessian(self, gw: torch.Tensor, hw: torch.Tensor):
+    def gradient(self, gw: torch.Tensor) -> torch.Tensor:
+        """Σ_r gw_r J_rᵀ per hypothesis for scalar rows (M: (R, 6)), gw (R,) → g (B, Dc)."""
+        G, k = self.S.shape[0], self.S.shape[-1]
+        g6 = self.M.new_zeros(G, 6).index_add_(0, self.group, self.M * gw[:, None])
+        g = (self.S.transpose(1, 2) @ g6.unsqueeze(-1)).view(self.batch_size, -1, k).sum(1)   # (B, k)
+        if self.kpos is None:
+            return g
+        go = g.new_zeros(self.batch_size, self.n)
+        go[:, self.kpos] = g
+        return go
+
+    def gradient_hessian(self, gw: torch.Tensor | None, hw: torch.Tensor):
         """Σ_r gw_r J_rᵀ and Σ_r hw_r J_r J_rᵀ per hypothesis for scalar rows (M: (R, 6)),
-        gw and hw (R,) → g (B, Dc), H (B, Dc, Dc). The sums run over each part in 6-space first
-        (a 6-vector and a 6 × 6 block per part), then S maps them once per part."""
+        gw and hw (R,) → g (B, Dc) (None when gw is None), H (B, Dc, Dc). The sums run over each
+        part in 6-space first (a 6-vector and a 6 × 6 block per part), then S maps them once per
+        part."""
         G, k = self.S.shape[0], self.S.shape[-1]
         B, m = self.batch_size, self.M
-        g6 = m.new_zeros(G, 6).index_add_(0, self.group, m * gw[:, None])
         q6 = m.new_zeros(G, 36).index_add_(0, self.group, (m.unsqueeze(-1) * (m * hw[:, None]).unsqueeze(1)).view(-1, 36))
-        St = self.S.transpose(1, 2)                                               # (G, k, 6)
-        g = (St @ g6.unsqueeze(-1)).view(B, -1, k).sum(1)                         # (B, k)
-        H = (St @ q6.view(G, 6, 6) @ self.S).view(B, -1, k, k).sum(1)             # (B, k, k)
-        if self.kpos is None:
-            return g, H
-        go = g.new_zeros(B, self.n)
-        go[:, self.kpos] = g
-        Ho = H.new_zeros(B, self.n, self.n)
-        Ho[:, self.kpos.unsqueeze(-1), self.kpos] = H
-        return go, Ho
+        H = (self.S.transpose(1, 2) @ q6.view(G, 6, 6) @ self.S).view(B, -1, k, k).sum(1)   # (B, k, k)
+        if self.kpos is not None:
+            Ho = H.new_zeros(B, self.n, self.n)
+            Ho[:, self.kpos.unsqueeze(-1), self.kpos] = H
+            H = Ho
+        return (None if gw is None else self.gradient(gw)), H
 
 
 @fused
@@ -650,16 +657,17 @@ class BodyModel:
             Sk = self._spatial_jacobian(st.frames, self._part_frame)[..., plan["kin_sel"]]  # (B, P, 6, k)
             S = st.spatial[id(plan)] = Sk.reshape(-1, 6, Sk.shape[-1])                       # (B P, 6, k)
         part = self.node_part[node]
+        R = node.shape[0]
         origin = st.part_poses[batch, part, :3, 3]                                     # (R, 3)
-
-        def motion(n):                                              # (R, 2, 6): [A, r × A] per row
-            X = st.nodes[batch, n]
-            A = camera.project_jacobian(X)
-            return torch.cat([A, torch.cross((X - origin).unsqueeze(1).expand_as(A), A, dim=-1)], dim=-1)
-
-        M = motion(node)
+        if node_b is not None:                                      # both ends in one pass
+            bb, nn, origin = batch.repeat(2), torch.cat([node, node_b]), origin.repeat(2, 1)
+        else:
+            bb, nn = batch, node
+        X = st.nodes[bb, nn]
+        A = camera.project_jacobian(X)                                                 # (R', 2, 3)
+        M = torch.cat([A, torch.cross((X - origin).unsqueeze(1).expand_as(A), A, dim=-1)], dim=-1)  # [A, r × A]
         if node_b is not None:
-            M = torch.lerp(M, motion(node_b), t[:, None, None])
+            M = torch.lerp(M[:R], M[R:], t[:, None, None])
         return RigidRows(M, batch * len(self.part_slices) + part, S, x.shape[0],
                          None if plan["kin_identity"] else plan["kpos"], plan["n"])
 
