@@ -265,3 +265,11 @@ def test_body_problem_improves_a_perturbed_pose():
     assert res.H.shape == (7, int(free.sum()), int(free.sum()))
     ev = torch.linalg.eigvalsh(res.H.double())
     assert (ev > -1e-6 * ev.abs().amax(-1, keepdim=True)).all()      # H positive semi-definite
+    # solved in inference mode (BodyProblem.autograd_free), returned as ordinary tensors, and the
+    # same as the plain run
+    assert not any(t.is_inference() for t in (res.x, res.cost, res.g, res.H, res.status))
+    res.x.add_(0.0)                                                   # in-place allowed
+    from torchtrack.optim import _minimize
+    plain = _minimize(prob, x0, L.lower.float(), L.upper.float(), L.metric(dtype=torch.float32), free,
+                      OptimOptions(max_iter=10), None)
+    assert torch.equal(plain.x, res.x) and torch.equal(plain.H, res.H)

@@ -108,7 +108,11 @@ def minimize(problem, x0: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor
     """Minimise B bounded problems at once.
 
     Args:
-        problem: has ``cost(x) → (B,)`` and ``linearize(x, free) → (f, g (B, F), H (B, F, F))``.
+        problem: has ``cost(x) → (B,)`` and ``linearize(x, free) → (f, g (B, F), H (B, F, F))``;
+            a problem whose class sets ``autograd_free = True`` (``BodyProblem``: analytic
+            derivatives only) is solved under ``torch.inference_mode()``, which skips autograd's
+            per-operation bookkeeping (most of a small pool's cost); its result is returned as
+            ordinary tensors.
         x0: (B, D) starting points (NaN/inf allowed: replaced by the box midpoint).
         lower, upper: (D,) bounds (±inf allowed).
         metric: (D,) diagonal of W (default ones); ``scale = 1/sqrt(W)``.
@@ -118,6 +122,16 @@ def minimize(problem, x0: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor
     Returns:
         ``OptimResult``.
     """
+    if getattr(problem, "autograd_free", False) and not torch.is_inference_mode_enabled():
+        with torch.inference_mode():
+            res = _minimize(problem, x0, lower, upper, metric, free, options, callback)
+        # clones made outside inference mode are ordinary tensors (in-place ops allowed on them)
+        return OptimResult(*(getattr(res, f).clone() for f in ("x", "cost", "g", "H", "iterations", "status",
+                                                             "lam", "free")), [h.clone() for h in res.history])
+    return _minimize(problem, x0, lower, upper, metric, free, options, callback)
+
+
+def _minimize(problem, x0, lower, upper, metric, free, options, callback) -> OptimResult:
     opt = options or OptimOptions()
     x0 = torch.atleast_2d(x0)
     B, D = x0.shape
@@ -288,6 +302,8 @@ class BodyProblem:
     ``½ π ρ(e²)`` with the rim point's Jacobian, per interior node ``½ κ ρ_f(|Δr|²)``, plus the
     prior; the association is re-made at every linearisation and held fixed in between.
     """
+
+    autograd_free = True                       # analytic derivatives: ``minimize`` runs it in inference mode
 
     def __init__(self, objective, edge_only: bool = False):
         self.obj, self.edge_only = objective, edge_only

@@ -293,40 +293,43 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     prev_pool = None
                     if particle:
                         tracker.start(pool)
-                start = pool
-                if velocity is not None and cfg.velocity:
-                    pool = m.layout.clamp(pool + cfg.velocity * velocity)         # constant-velocity prediction
-                if particle:
-                    r = tracker.step(feats, None if last is None else last[None])
-                else:
-                    r = tracker.step(pool, feats, prev_pool, pool_score)
-                pool_score = r.extra.get("next_score")
-                out["evaluations_per_frame"].append(int(r.extra.get("evaluations", 0)))
-                best = r.x[r.best]
-                if "parent" in r.extra:                              # mht, single: per-hypothesis motion
-                    pool, prev_pool, velocity = carry(m.layout, r, start)
-                else:                                                # css, particle filters: the estimate's
-                    velocity = None if last is None else m.layout.difference(best, last)   # headings modulo 2π
-                    pool = m.layout.canonical(r.next_pool)
-                    prev_pool = _parents(pool, r.x, m.layout)
-                last = best
-                j = m.joints(best[None])[0]
-                jc = camd.to_camera(j)
-                uv, _ = camd.project(j)
-                out["frames"].append(t)
-                out["joints3d"].append(jc.double().numpy().round(5).tolist())
-                out["joints2d"].append(uv.double().numpy().round(3).tolist())
-                out["parameters"]["values"].append(best.double().numpy().round(6).tolist())
-                out["hypotheses"].append({"cost": r.cost.double().numpy().round(6).tolist(),
-                                          "sigmas": r.sigmas.double().numpy().round(5).tolist(),
-                                          "x": r.x.double().numpy().round(5).tolist()})
-                out["time_per_frame"].append(round(time.perf_counter() - t0, 4))
-                if overlay:
-                    from ..viz import draw_overlay
-                    frame = draw_overlay(full, m, camd, best, f"frame {t}  cost {float(r.cost[r.best]):.4f}")
-                    if writer is None:
-                        writer = _video_writer(overlay, cam.fps, frame.shape[1], frame.shape[0])
-                    writer.write(frame)
+                # the tracking itself needs no autograd: inference mode skips its per-operation
+                # bookkeeping, which is most of a small pool's cost (see README, Benchmarks)
+                with torch.inference_mode():
+                    start = pool
+                    if velocity is not None and cfg.velocity:
+                        pool = m.layout.clamp(pool + cfg.velocity * velocity)         # constant-velocity prediction
+                    if particle:
+                        r = tracker.step(feats, None if last is None else last[None])
+                    else:
+                        r = tracker.step(pool, feats, prev_pool, pool_score)
+                    pool_score = r.extra.get("next_score")
+                    out["evaluations_per_frame"].append(int(r.extra.get("evaluations", 0)))
+                    best = r.x[r.best]
+                    if "parent" in r.extra:                              # mht, single: per-hypothesis motion
+                        pool, prev_pool, velocity = carry(m.layout, r, start)
+                    else:                                                # css, particle filters: the estimate's
+                        velocity = None if last is None else m.layout.difference(best, last)   # headings modulo 2π
+                        pool = m.layout.canonical(r.next_pool)
+                        prev_pool = _parents(pool, r.x, m.layout)
+                    last = best
+                    j = m.joints(best[None])[0]
+                    jc = camd.to_camera(j)
+                    uv, _ = camd.project(j)
+                    out["frames"].append(t)
+                    out["joints3d"].append(jc.double().numpy().round(5).tolist())
+                    out["joints2d"].append(uv.double().numpy().round(3).tolist())
+                    out["parameters"]["values"].append(best.double().numpy().round(6).tolist())
+                    out["hypotheses"].append({"cost": r.cost.double().numpy().round(6).tolist(),
+                                              "sigmas": r.sigmas.double().numpy().round(5).tolist(),
+                                              "x": r.x.double().numpy().round(5).tolist()})
+                    out["time_per_frame"].append(round(time.perf_counter() - t0, 4))
+                    if overlay:
+                        from ..viz import draw_overlay
+                        frame = draw_overlay(full, m, camd, best, f"frame {t}  cost {float(r.cost[r.best]):.4f}")
+                        if writer is None:
+                            writer = _video_writer(overlay, cam.fps, frame.shape[1], frame.shape[0])
+                        writer.write(frame)
                 bar.update(fps=f"{1.0 / max(out['time_per_frame'][-1], 1e-6):.2f}")
     finally:
         if frames_in is not None:
