@@ -367,7 +367,8 @@ def _fit(model, jacobian, x0, free, mirror, robust, sigma, prior_weight, options
 
     prior = rest_prior(model, pose_prior, upright_sigma, prior_weight, dtype=x0.dtype, device=x0.device,
                        proportion_prior=proportion_prior)
-    prob = LeastSquares(lambda x: jacobian(x)[0], jacobian, robust=robust, sigma=sigma, prior=prior, ties=ties)
+    prob = LeastSquares(lambda x: jacobian(x)[0], jacobian, robust=robust, sigma=sigma, prior=prior, ties=ties,
+                        autograd_free=True)
     opt = options or OptimOptions(max_iter=100, gtol=1e-10)
     res = minimize(prob, x0, L.lower.to(x0), L.upper.to(x0), L.metric(dtype=x0.dtype, device=x0.device), free, opt)
     res.x = prob.tie(res.x)

@@ -226,10 +226,14 @@ class LeastSquares:
         prior: optional ``x → (f_p (B,), ∇f_p (B, D), diag ∇²f_p (B, D))``.
         ties: (T, 2) long, pairs (master, follower): the follower column always takes the
             master's value (mirrored left/right proportions); only masters may be free.
+        autograd_free: residual, jacobian and prior use no autograd (analytic derivatives, or
+            forward mode only): ``minimize`` then solves it in inference mode (faster).
     """
 
-    def __init__(self, residual, jacobian=None, robust="gaussian", sigma=1.0, nu=1.0, prior=None, ties=None):
+    def __init__(self, residual, jacobian=None, robust="gaussian", sigma=1.0, nu=1.0, prior=None, ties=None,
+                 autograd_free: bool = False):
         self.residual, self.jacobian = residual, jacobian
+        self.autograd_free = autograd_free
         self.rho = robust_fn(robust)
         self.sigma, self.nu, self.prior = sigma, nu, prior
         self.ties = None if ties is None or len(ties) == 0 else torch.as_tensor(ties, dtype=torch.long)

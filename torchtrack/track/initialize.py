@@ -158,7 +158,7 @@ def _click_problem(model, camera, names, target, sigma):
         r = ((uv - target) / sigma).reshape(x.shape[0], -1)
         return r, ((A @ J) / sigma).reshape(x.shape[0], -1, model.dim)
 
-    return LeastSquares(lambda x: jac(x)[0], jac)
+    return LeastSquares(lambda x: jac(x)[0], jac, autograd_free=True)
 
 
 def initialize_from_clicks(model, camera, features, init, k: int = 7, config: InitConfig | None = None,
