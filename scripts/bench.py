@@ -107,6 +107,10 @@ def bench_cost(args, sync):
         reps = args.repeats if B == 7 else max(3, args.repeats // 5)
         out[f"cost_B{B}_ms"] = median_ms(lambda: obj(X), reps, sync=sync)
         out[f"edge_cost_B{B}_ms"] = median_ms(lambda: obj.edge_cost(X), reps, sync=sync)
+        if B == 7:                              # as the trackers run it (track_sequence: inference mode)
+            with torch.inference_mode():
+                out["cost_B7_inference_mode_ms"] = median_ms(lambda: obj(X), reps, sync=sync)
+                out["edge_cost_B7_inference_mode_ms"] = median_ms(lambda: obj.edge_cost(X), reps, sync=sync)
     return out
 
 
