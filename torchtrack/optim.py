@@ -112,7 +112,7 @@ def minimize(problem, x0: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor
             a problem whose class sets ``autograd_free = True`` (``BodyProblem``: analytic
             derivatives only) is solved under ``torch.inference_mode()``, which skips autograd's
             per-operation bookkeeping (most of a small pool's cost); its result is returned as
-            ordinary tensors.
+            ordinary tensors (not when x0 requires grad).
         x0: (B, D) starting points (NaN/inf allowed: replaced by the box midpoint).
         lower, upper: (D,) bounds (±inf allowed).
         metric: (D,) diagonal of W (default ones); ``scale = 1/sqrt(W)``.
@@ -122,7 +122,8 @@ def minimize(problem, x0: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor
     Returns:
         ``OptimResult``.
     """
-    if getattr(problem, "autograd_free", False) and not torch.is_inference_mode_enabled():
+    if getattr(problem, "autograd_free", False) and not torch.is_inference_mode_enabled() and not (
+            isinstance(x0, torch.Tensor) and x0.requires_grad):
         with torch.inference_mode():
             res = _minimize(problem, x0, lower, upper, metric, free, options, callback)
         # clones made outside inference mode are ordinary tensors (in-place ops allowed on them)
