@@ -154,6 +154,22 @@ def bench_track(args, sync):
     return out
 
 
+def cpu_info() -> dict:
+    """The CPU's model name and clock (MHz) from /proc/cpuinfo where there is one: numbers from
+    different machines differ by up to 2x for the same code (README, Benchmarks)."""
+    info = {"cpu": platform.processor() or platform.machine(), "cpu_mhz": None}
+    try:
+        for line in open("/proc/cpuinfo"):
+            k, _, v = line.partition(":")
+            if k.strip() == "model name":
+                info["cpu"] = v.strip()
+            elif k.strip() == "cpu MHz" and info["cpu_mhz"] is None:
+                info["cpu_mhz"] = round(float(v), 1)
+    except (OSError, ValueError):
+        pass
+    return info
+
+
 SECTIONS = {"model": bench_model, "render": bench_render, "cost": bench_cost, "optim": bench_optim,
             "track": bench_track}
 
@@ -175,7 +191,7 @@ def main():
         torch.set_num_threads(args.threads)
     sync = (lambda: torch.cuda.synchronize()) if args.device.startswith("cuda") else (lambda: None)
     res = {"torch": torch.__version__, "device": args.device, "threads": torch.get_num_threads(),
-           "machine": platform.machine(), "repeats": args.repeats, "compiled": args.compile}
+           "machine": platform.machine(), **cpu_info(), "repeats": args.repeats, "compiled": args.compile}
     for name in args.only.split(","):
         res[name] = SECTIONS[name](args, sync)
     print(json.dumps(res))
