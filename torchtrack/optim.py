@@ -32,7 +32,7 @@ positive diagonal and λW > 0, the system of eq. 11 is positive definite.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Callable
 
 import torch
@@ -127,8 +127,8 @@ def minimize(problem, x0: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor
         with torch.inference_mode():
             res = _minimize(problem, x0, lower, upper, metric, free, options, callback)
         # clones made outside inference mode are ordinary tensors (in-place ops allowed on them)
-        return OptimResult(*(getattr(res, f).clone() for f in ("x", "cost", "g", "H", "iterations", "status",
-                                                             "lam", "free")), [h.clone() for h in res.history])
+        return OptimResult(*(getattr(res, f.name).clone() for f in fields(OptimResult) if f.name != "history"),
+                           [h.clone() for h in res.history])
     return _minimize(problem, x0, lower, upper, metric, free, options, callback)
 
 

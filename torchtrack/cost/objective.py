@@ -120,7 +120,7 @@ class EdgeBlock:
 
     @property
     def jacobian(self) -> torch.Tensor | None:
-        return _dense(self, "rows")
+        return _dense(self)
 
 
 @dataclass
@@ -141,16 +141,14 @@ class FlowBlock:
 
     @property
     def jacobian(self) -> torch.Tensor | None:
-        return _dense(self, "rows")
+        return _dense(self)
 
 
-def _dense(block, name: str):
+def _dense(block):
     """A block's Jacobian rows as a tensor, ``RigidRows`` made dense once."""
-    v = getattr(block, name)
-    if isinstance(v, RigidRows):
-        v = v.dense()
-        setattr(block, name, v)
-    return v
+    if isinstance(block.rows, RigidRows):
+        block.rows = block.rows.dense()
+    return block.rows
 
 
 @dataclass

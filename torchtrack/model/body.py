@@ -175,11 +175,7 @@ class RigidRows:
         G, k = self.S.shape[0], self.S.shape[-1]
         g6 = self.M.new_zeros(G, 6).index_add_(0, self.group, self.M * gw[:, None])
         g = (self.S.transpose(1, 2) @ g6.unsqueeze(-1)).view(self.batch_size, -1, k).sum(1)   # (B, k)
-        if self.kpos is None:
-            return g
-        go = g.new_zeros(self.batch_size, self.n)
-        go[:, self.kpos] = g
-        return go
+        return self._columns(g, (self.batch_size,))
 
     def gradient_hessian(self, gw: torch.Tensor | None, hw: torch.Tensor):
         """Σ_r gw_r J_rᵀ and Σ_r hw_r J_r J_rᵀ per hypothesis for scalar rows (M: (R, 6)),
