@@ -41,24 +41,24 @@ class Raster:
         return out * self.mask.unsqueeze(-1)
 
 
-def _bboxes(tri, tz, width, height, near):
-    """Clipped integer pixel boxes of triangles tri: (T, 3, 2); returns x0, y0, w, count (T,)."""
-    # (elementwise over the three vertices: cheaper than reductions over a dimension of 3)
-    z0, z1, z2 = tz.unbind(1)
-    keep = (torch.minimum(torch.minimum(z0, z1), z2) > near) & torch.isfinite(tri.sum((1, 2)))
-    a, b, c = tri.unbind(1)
-    lo = torch.minimum(torch.minimum(a, b), c).ceil()
-    hi = torch.maximum(torch.maximum(a, b), c).floor()
-    keep &= (hi[:, 0] >= 0) & (lo[:, 0] <= width - 1) & (hi[:, 1] >= 0) & (lo[:, 1] <= height - 1)
-    lo = torch.where(keep.unsqueeze(-1), lo, torch.zeros_like(lo))
-    hi = torch.where(keep.unsqueeze(-1), hi, torch.full_like(hi, -1))
-    x0 = lo[:, 0].clamp(0, width - 1).int()
-    y0 = lo[:, 1].clamp(0, height - 1).int()
-    x1 = hi[:, 0].clamp(-1, width - 1).int()
-    y1 = hi[:, 1].clamp(-1, height - 1).int()
+def _bboxes(P: torch.Tensor, width: int, height: int, near: float):
+    """Clipped integer pixel boxes of triangles P: (3, 3, T) (coordinate u, v, z × vertex ×
+    triangle; every row contiguous, so that each operation runs over T contiguous values);
+    returns x0, y0, w, h, count (T,) int (h = 0 where w = 0)."""
+    (u0, u1, u2), (v0, v1, v2), (z0, z1, z2) = P.unbind(0)[0].unbind(0), P[1].unbind(0), P[2].unbind(0)
+    keep = (torch.minimum(torch.minimum(z0, z1), z2) > near) & torch.isfinite(u0 + u1 + u2 + v0 + v1 + v2)
+    lox = torch.minimum(torch.minimum(u0, u1), u2).ceil()
+    loy = torch.minimum(torch.minimum(v0, v1), v2).ceil()
+    hix = torch.maximum(torch.maximum(u0, u1), u2).floor()
+    hiy = torch.maximum(torch.maximum(v0, v1), v2).floor()
+    keep &= (hix >= 0) & (lox <= width - 1) & (hiy >= 0) & (loy <= height - 1)
+    x0 = torch.where(keep, lox, 0).clamp(0, width - 1).int()
+    y0 = torch.where(keep, loy, 0).clamp(0, height - 1).int()
+    x1 = torch.where(keep, hix, -1).clamp(-1, width - 1).int()
+    y1 = torch.where(keep, hiy, -1).clamp(-1, height - 1).int()
     w = (x1 - x0 + 1).clamp_min(0)
-    h = (y1 - y0 + 1).clamp_min(0)
-    return x0, y0, w, w * h
+    h = torch.where(w > 0, (y1 - y0 + 1).clamp_min(0), 0)
+    return x0, y0, w, h, w * h
 
 
 def _chunks(count, max_fragments):
@@ -72,24 +72,30 @@ def _chunks(count, max_fragments):
     return ids, [(s, e) for s, e in zip(edges[:-1], edges[1:]) if e > s]
 
 
-def _plane_coefficients(tri: torch.Tensor, tz: torch.Tensor) -> torch.Tensor:
-    """Screen-space affine coefficients per triangle, (T, 9): λ0, λ1 (barycentrics of
-    vertices 0 and 1) and 1/z, each ``a·x + b·y + c`` at pixel (x, y). Degenerate triangles get
-    coefficients that put every pixel outside.
+def _plane_coefficients(P: torch.Tensor) -> torch.Tensor:
+    """Screen-space affine coefficients per triangle, (9, T): λ0, λ1 (barycentrics of vertices 0
+    and 1) and 1/z, each ``a·x + b·y + c`` at pixel (x, y), for triangles P: (3, 3, T) (see
+    ``_bboxes``). Degenerate triangles get coefficients that put every pixel outside.
 
     λ_i is the edge function of the edge opposite vertex i, from v_{i+1} to v_{i+2}, over the
     doubled signed area."""
-    v1, v2 = tri.roll(-1, 1), tri.roll(1, 1)                            # (T, 3, 2): vertices i+1, i+2
-    d = v2 - v1
-    c = d[..., 1] * v1[..., 0] - d[..., 0] * v1[..., 1]                   # (T, 3)
-    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    area = (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]).unsqueeze(1)         # doubled signed area
+    u, v, z = P.unbind(0)                                                   # (3, T) each: vertex × triangle
+    e1u, e1v, e2u, e2v = u[1] - u[0], v[1] - v[0], u[2] - u[0], v[2] - v[0]
+    area = e1u * e2v - e1v * e2u                                            # doubled signed area
     ok = area.abs() > 1e-12
-    inv = torch.where(ok, torch.reciprocal(torch.where(ok, area, torch.ones_like(area))), torch.zeros_like(area))
-    L = torch.stack([-d[..., 1], d[..., 0], c], -1) * inv.unsqueeze(-1)   # (T, 3, 3): λ_i's a, b, c
-    iz = (L / tz.unsqueeze(-1)).sum(1)                                    # (T, 3)
-    l0 = torch.where(ok, L[:, 0], torch.tensor([0.0, 0.0, -1.0], dtype=tri.dtype, device=tri.device))
-    return torch.cat([l0, L[:, 1], iz], 1)
+    inv = torch.where(ok, torch.reciprocal(torch.where(ok, area, 1.0)), 0.0)
+    rows, iz = [], None
+    for i in range(3):
+        a, b = (i + 1) % 3, (i + 2) % 3                                     # the edge v_a → v_b
+        du, dv = u[b] - u[a], v[b] - v[a]
+        L = ((-dv) * inv, du * inv, (dv * u[a] - du * v[a]) * inv)          # λ_i's a, b, c
+        if i == 0:
+            rows += [torch.where(ok, L[0], 0.0), torch.where(ok, L[1], 0.0), torch.where(ok, L[2], -1.0)]
+        elif i == 1:
+            rows += list(L)
+        t = [c / z[i] for c in L]
+        iz = t if iz is None else [p + q for p, q in zip(iz, t)]
+    return torch.stack(rows + iz)
 
 
 def _fragments(ids, coef, x0, y0, w, count):
@@ -102,11 +108,11 @@ def _fragments(ids, coef, x0, y0, w, count):
     dy = torch.div(k, ww, rounding_mode="floor")
     px = x0.index_select(0, fid) + (k - dy * ww)
     py = y0.index_select(0, fid) + dy
-    c = coef.index_select(0, fid)                             # (M, 9)
+    c = coef.index_select(1, fid)                             # (9, M)
     qx, qy = px.to(c.dtype), py.to(c.dtype)
-    l0 = c[:, 0] * qx + c[:, 1] * qy + c[:, 2]
-    l1 = c[:, 3] * qx + c[:, 4] * qy + c[:, 5]
-    iz = c[:, 6] * qx + c[:, 7] * qy + c[:, 8]
+    l0 = c[0] * qx + c[1] * qy + c[2]
+    l1 = c[3] * qx + c[4] * qy + c[5]
+    iz = c[6] * qx + c[7] * qy + c[8]
     keep = torch.nonzero((l0 >= 0) & (l1 >= 0) & (l0 + l1 <= 1)).squeeze(1)
     return tuple(a.index_select(0, keep) for a in (fid, px, py, l0, l1, iz))
 
@@ -125,9 +131,8 @@ def rasterize(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, width:
         ``Raster`` with the visible face, depth and barycentrics per pixel.
     """
     dev, dt = uv.device, uv.dtype
-    tri, tz = uv[faces], depth[faces]
-    x0, y0, w, count = _bboxes(tri, tz, width, height, near)
-    coef = _plane_coefficients(tri, tz)
+    tz = depth[faces]
+    x0, y0, w, _, count, coef = _triangle_setup(_vertex_rows(uv, depth, faces.t().reshape(-1)), width, height, near)
     zbuf = torch.full((height * width,), float("inf"), dtype=dt, device=dev)
     fbuf = torch.full((height * width,), -1, dtype=torch.long, device=dev)
     bbuf = torch.zeros(height * width, 3, dtype=dt, device=dev)
@@ -174,14 +179,18 @@ def _tile_offsets(s: int, width: int, device, dtype) -> tuple[torch.Tensor, ...]
     return _TILE_CACHE[k]
 
 
+def _vertex_rows(uv: torch.Tensor, depth: torch.Tensor, vi: torch.Tensor) -> torch.Tensor:
+    """(3, 3, T): u, v and depth of the vertices vi (3T,) (vertex 0 of every triangle, then
+    vertex 1, then 2) of the points uv (..., 2), depth (...) flattened."""
+    P = torch.stack([uv[..., 0].reshape(-1), uv[..., 1].reshape(-1), depth.reshape(-1)])      # (3, V)
+    return P.index_select(1, vi).view(3, 3, -1)
+
+
 @fused
-def _triangle_setup(uvz: torch.Tensor, width: int, height: int, near: float):
-    """Pixel boxes and plane coefficients of triangles uvz: (T, 3, 3) (pixel x, y and depth of
-    each vertex): x0, y0, w, h, count (T,) int and coef (T, 9) (see ``_plane_coefficients``)."""
-    tri, tz = uvz[..., :2], uvz[..., 2]
-    x0, y0, w, count = _bboxes(tri, tz, width, height, near)
-    h = torch.div(count, w.clamp_min(1), rounding_mode="floor")
-    return x0, y0, w, h, count, _plane_coefficients(tri, tz)
+def _triangle_setup(P: torch.Tensor, width: int, height: int, near: float):
+    """Pixel boxes and plane coefficients of triangles P: (3, 3, T) (see ``_bboxes``): x0, y0, w,
+    h, count (T,) int and coef (9, T) (see ``_plane_coefficients``)."""
+    return (*_bboxes(P, width, height, near), _plane_coefficients(P))
 
 
 def _depth_key(iz: torch.Tensor, lab: torch.Tensor) -> torch.Tensor:
@@ -192,19 +201,21 @@ def _depth_key(iz: torch.Tensor, lab: torch.Tensor) -> torch.Tensor:
 
 @fused
 def _tile_keys(coef, x0, y0, w, h, lab, base, sel, dx, dy, fx, fy, off):
-    """Keys and flat pixel indices (S, s²) of the triangles ``sel`` (S,) over an s × s tile at
-    their boxes' first pixels; pixels outside a triangle get ``EMPTY_KEY`` at pixel 0."""
-    c = coef.index_select(0, sel)
+    """Keys and flat pixel indices (s², S) of the triangles ``sel`` (S,) over an s × s tile at
+    their boxes' first pixels; pixels outside a triangle get ``EMPTY_KEY`` at pixel 0. The
+    triangles run along the last, contiguous dimension. coef: (9, T); dx, dy, fx, fy, off: (s²,)."""
+    c = coef.index_select(1, sel)                                                       # (9, S)
     qx, qy = x0.index_select(0, sel).to(c.dtype), y0.index_select(0, sel).to(c.dtype)
+    fx, fy = fx.unsqueeze(1), fy.unsqueeze(1)
     # the three planes at the box's first pixel, then stepped across the tile
-    p0 = c[:, 0::3] * qx.unsqueeze(1) + c[:, 1::3] * qy.unsqueeze(1) + c[:, 2::3]      # (S, 3)
-    l0 = p0[:, :1] + c[:, :1] * fx + c[:, 1:2] * fy
-    l1 = p0[:, 1:2] + c[:, 3:4] * fx + c[:, 4:5] * fy
-    iz = p0[:, 2:] + c[:, 6:7] * fx + c[:, 7:8] * fy                                      # (S, s²)
+    p0 = c[0::3] * qx + c[1::3] * qy + c[2::3]                                           # (3, S)
+    l0 = p0[:1] + c[:1] * fx + c[1:2] * fy
+    l1 = p0[1:2] + c[3:4] * fx + c[4:5] * fy
+    iz = p0[2:] + c[6:7] * fx + c[7:8] * fy                                              # (s², S)
     inside = (l0 >= 0) & (l1 >= 0) & (l0 + l1 <= 1)
-    inside = inside & (dx < w.index_select(0, sel).unsqueeze(1)) & (dy < h.index_select(0, sel).unsqueeze(1))
-    k = torch.where(inside, _depth_key(iz, lab.index_select(0, sel).unsqueeze(1)), EMPTY_KEY)
-    pix = torch.where(inside, base.index_select(0, sel).unsqueeze(1) + off, 0)
+    inside = inside & (dx.unsqueeze(1) < w.index_select(0, sel)) & (dy.unsqueeze(1) < h.index_select(0, sel))
+    k = torch.where(inside, _depth_key(iz, lab.index_select(0, sel)), EMPTY_KEY)
+    pix = torch.where(inside, base.index_select(0, sel) + off.unsqueeze(1), 0)
     return k, pix
 
 
@@ -238,9 +249,8 @@ def zbuffer_keys(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, fac
     flat = torch.nonzero(face_mask.view(-1)).squeeze(1)                  # b · F + f, only the faces drawn
     tb = torch.div(flat, F_, rounding_mode="floor")
     tf = flat - tb * F_
-    vi = (faces.to(dev).index_select(0, tf) + (tb * V).unsqueeze(1)).view(-1)              # (3T,) rows of the pool's vertices
-    uvz = torch.cat([uv, depth.unsqueeze(-1)], -1).view(-1, 3).index_select(0, vi).view(-1, 3, 3)
-    x0, y0, w, h, count, coef = _triangle_setup(uvz, width, height, near)
+    vi = (faces.to(dev).t().index_select(1, tf) + tb * V).view(-1)     # (3T,) rows of the pool's vertices, vertex-major
+    x0, y0, w, h, count, coef = _triangle_setup(_vertex_rows(uv, depth, vi), width, height, near)
     key = torch.full((B * height * width,), EMPTY_KEY, dtype=torch.int32, device=dev)
     # the triangle's key without depth, and its box's first pixel in the flat key buffer
     lab = face_label.to(dev).index_select(0, tf).int()
