@@ -1,7 +1,8 @@
 #!/usr/bin/env python
 """How far in 3D is the initialisation from the truth? Prints one JSON object.
 
-    python scripts/init_check.py --out DIR [--pose-prior 0.3] [--proportion-prior 0.2] [--frames 40]
+    python scripts/init_check.py --out DIR [--pose-prior 0.3] [--proportion-prior 0.2] [--upright-sigma 5]
+                                  [--set ten|heldout|far|...] [--frames 40]
 
 Makes (once, under DIR/seq, as ``scripts/track_set.py`` does) the body sequences of
 ``track_set``'s ``ten`` and ``heldout`` sets, runs ``initialize_from_clicks`` on each first frame
@@ -27,14 +28,17 @@ def main():
     ap.add_argument("--pose-prior", type=float, default=None, help="InitConfig.pose_prior (rad; default 0.3)")
     ap.add_argument("--proportion-prior", type=float, default=None,
                     help="InitConfig.proportion_prior (relative; default 0.2)")
+    ap.add_argument("--upright-sigma", type=float, default=None,
+                    help="InitConfig.upright_sigma (rad; default: rest_prior's, 5 rad)")
+    ap.add_argument("--set", default=None, help="a track_set set (default: the bodies of ten and heldout)")
     ap.add_argument("--frames", type=int, default=40, help="frames of the sequences it makes")
     args = ap.parse_args()
     from torchtrack import BodyModel
     from torchtrack.data.sequence import Sequence, load_init
     from torchtrack.image import compute_features
     from torchtrack.track.initialize import InitConfig, initialize_from_clicks
-    cfg = InitConfig(pose_prior=args.pose_prior, proportion_prior=args.proportion_prior)
-    names = [n for n in SETS["ten"] + SETS["heldout"] if not n.startswith("arm")]
+    cfg = InitConfig(pose_prior=args.pose_prior, proportion_prior=args.proportion_prior, upright_sigma=args.upright_sigma)
+    names = [n for n in (SETS[args.set] if args.set else SETS["ten"] + SETS["heldout"]) if not n.startswith("arm")]
     rows = {}
     for name in names:
         path = make(name, Path(args.out) / "seq", args.frames)
@@ -54,6 +58,7 @@ def main():
               file=sys.stderr, flush=True)
     mean = {k: round(float(np.mean([r[k] for r in rows.values()])), 2) for k in next(iter(rows.values()))}
     print(json.dumps({"pose_prior": args.pose_prior, "proportion_prior": args.proportion_prior,
+                      "upright_sigma": args.upright_sigma,
                       "sequences": rows, "mean": mean}))
 
 

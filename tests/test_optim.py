@@ -222,6 +222,28 @@ def test_ik_from_2d_joints(human64):
     assert float((cam.project(m.joints(res.x))[0] - uv).norm(dim=-1).max()) < 0.5
 
 
+def test_ik_2d_upright_prior_reaches_the_fit(human64):
+    """``upright_sigma`` is the σ of the 2D fit's pull of the root's pitch and roll to upright
+    (``rest_prior``): a body leaning back by 0.4 rad, seen from 9 m, is fitted exactly with the
+    default (5 rad, hardly any pull), and held near upright by a tight one (the spine takes up
+    the lean)."""
+    m = human64
+    L = m.layout
+    cam = Camera.default(640, 480, dtype=f64)
+    x = L.vector(batch=1, dtype=m.dtype)
+    x[:, L.index("root_tz")] = 9.0
+    x[:, L.index("root_pitch")] = -0.4
+    x[:, L.index("l_shoulder_abd")] = 0.8
+    x[:, L.index("r_shoulder_abd")] = -0.8
+    uv, _ = cam.project(m.joints(x))
+    i = L.index("root_pitch")
+    kw = dict(free=("x_a", "x_i"), pose_prior=0.3, proportion_prior=0.2, headings=1, restarts=0)
+    loose = fit_joints_2d(m, cam, uv, **kw)
+    tight = fit_joints_2d(m, cam, uv, upright_sigma=0.01, **kw)
+    assert float((cam.project(m.joints(loose.x))[0] - uv).norm(dim=-1).mean()) < 0.5
+    assert abs(float(tight.x[0, i])) < 0.02 < 0.2 < abs(float(loose.x[0, i]))
+
+
 def test_ik_missing_joints_and_errors(human64):
     m = human64
     x = _random_poses(m, 2, 4, spread=0.4)

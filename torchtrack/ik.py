@@ -131,7 +131,7 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
                   robust: str = "gaussian", sigma: float = 2.0, prior_weight: float = 1.0,
                   options: OptimOptions | None = None, pose_prior: float | None = None,
                   headings: int = 4, all_starts: bool = False, restarts: int = 16,
-                  proportion_prior: float | None = None) -> OptimResult:
+                  proportion_prior: float | None = None, upright_sigma: float | None = None) -> OptimResult:
     """Fit x so that the model's joints project onto 2D targets (pixels) through ``camera``.
 
     Arguments as ``fit_joints_3d``, with ``target`` (B, J, 2) or (J, 2) pixels and sigma in
@@ -141,7 +141,8 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
     (headings·B, D)). ``pose_prior`` σ (radians): a weak pull of the joint angles towards the
     rest pose, which picks the natural one among poses the clicks cannot tell apart; with it the
     proportions x_i are pulled to their defaults with relative σ ``proportion_prior`` (default
-    ``PROPORTION_SIGMA``).
+    ``PROPORTION_SIGMA``). ``upright_sigma`` (rad): σ of the pull of the root's pitch and roll to
+    upright (``rest_prior``; None: its default).
     ``restarts``: fits from scratch whose worst joint is off by more than 0.05 px are retried from
     random perturbations of their joint angles, root rotation and root position (basin hopping,
     ``_hop``), up to ``HOP_ROUNDS`` rounds with ``restarts``, 2 ×, 3 ×, ... that many, until a
@@ -161,14 +162,14 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
 
     if yaw_starts == 1:
         return _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight, options, pose_prior,
-                       proportion_prior=proportion_prior)
+                       upright_sigma, proportion_prior)
     # the body may face the camera or not: start from four headings, keep the best fit
     L = model.layout
     xs = x0.repeat(yaw_starts, 1)
     for k in range(yaw_starts):
         xs[k * B:(k + 1) * B, L.index("root_yaw")] = k * 2 * math.pi / yaw_starts
     res = _staged(model, idx, lambda w, reps=1: make(w, reps * yaw_starts), wv.repeat(yaw_starts, 1, 1), xs, free,
-                  mirror, robust, sigma, prior_weight, options, pose_prior, proportion_prior=proportion_prior)
+                  mirror, robust, sigma, prior_weight, options, pose_prior, upright_sigma, proportion_prior)
     if all_starts:
         return res
     best = res.cost.view(yaw_starts, B).argmin(0) * B + torch.arange(B, device=res.cost.device)
@@ -176,7 +177,8 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
                       res.lam[best], res.free)
     for rnd in range(HOP_ROUNDS):                    # rounds of basin hopping, more restarts each round,
         res, gained = _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prior_weight,
-                           options, pose_prior, restarts * (rnd + 1), seed=rnd, proportion_prior=proportion_prior)
+                           options, pose_prior, restarts * (rnd + 1), seed=rnd, proportion_prior=proportion_prior,
+                           upright_sigma=upright_sigma)
         if not gained:                               # until a round helps no fit (noisy clicks: at once)
             break
     return res
@@ -188,7 +190,7 @@ HOP_ROUNDS = 4
 
 def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prior_weight, options, pose_prior,
          restarts: int, tol: float = 0.05, spread: float = 0.35, seed: int = 0,
-         proportion_prior: float | None = None) -> tuple[OptimResult, bool]:
+         proportion_prior: float | None = None, upright_sigma: float | None = None) -> tuple[OptimResult, bool]:
     """Basin hopping for the 2D fits that stop in a local minimum (a joint off by more than
     ``tol`` px): ``restarts`` random perturbations of their joint angles and the root's rotation
     (σ = ``spread`` rad for half of them, 2.5 × that for the others) and of the root's position
@@ -219,7 +221,7 @@ def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prio
     x0 = L.clamp(x0 + sp.to(x0)[:, None] * torch.randn(x0.shape, generator=g, dtype=x0.dtype).to(x0.device) * jm)
 
     r2 = _fit(model, _jacobian_2d(model, cam, idx, t, w), x0, free, mirror, robust, sigma, prior_weight, options, pose_prior,
-              proportion_prior=proportion_prior)
+              upright_sigma, proportion_prior)
     e2, k = worst(r2.x, t, v).view(restarts, n).min(0)
     better = e2 < e[bad]
     pick = (k * n + torch.arange(n, device=k.device))[better]

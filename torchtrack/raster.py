@@ -45,7 +45,7 @@ def _bboxes(P: torch.Tensor, width: int, height: int, near: float):
     """Clipped integer pixel boxes of triangles P: (3, 3, T) (coordinate u, v, z × vertex ×
     triangle; every row contiguous, so that each operation runs over T contiguous values);
     returns x0, y0, w, h, count (T,) int (h = 0 where w = 0)."""
-    (u0, u1, u2), (v0, v1, v2), (z0, z1, z2) = P.unbind(0)[0].unbind(0), P[1].unbind(0), P[2].unbind(0)
+    (u0, u1, u2), (v0, v1, v2), (z0, z1, z2) = (c.unbind(0) for c in P.unbind(0))
     keep = (torch.minimum(torch.minimum(z0, z1), z2) > near) & torch.isfinite(u0 + u1 + u2 + v0 + v1 + v2)
     lox = torch.minimum(torch.minimum(u0, u1), u2).ceil()
     loy = torch.minimum(torch.minimum(v0, v1), v2).ceil()

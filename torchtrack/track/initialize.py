@@ -41,6 +41,9 @@ class InitConfig:
     # mirrored fix its proportions (up to scale), 1 rad and 5 % for an arm, whose three clicks cannot
     pose_prior: float | None = None
     proportion_prior: float | None = None
+    # stage 1's pull of the root's pitch and roll to upright (σ, rad; ``torchtrack.ik.rest_prior``);
+    # None: its default (5 rad for a body, i.e. hardly any; 0.3 for an arm's torso)
+    upright_sigma: float | None = None
 
     def priors(self, model) -> tuple[float, float]:
         """(pose_prior, proportion_prior) for ``model``."""
@@ -216,7 +219,8 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
         # stage 1: pose and proportions from the clicks, from four headings (all kept: the clicks
         # rarely tell them apart, the image will)
         s1x = fit_joints_2d(model, cam, target, names, free=("x_a", "x_i"), mirror=True, all_starts=True,
-                            pose_prior=pose_prior, proportion_prior=proportion_prior).x
+                            pose_prior=pose_prior, proportion_prior=proportion_prior,
+                            upright_sigma=cfg.upright_sigma).x
     r1 = (cam.project(model.joints(s1x)[:, idx])[0] - target).norm(dim=-1).mean(1)
     best1 = int(torch.argmin(r1))
     # depth flips of each clicked bone of the best stage-1 fit (an arm: of each torso's), refitted
@@ -228,7 +232,8 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
         if len(flips):
             f3 = fit_joints_3d(model, flips, x0=x1.expand(len(flips), -1), free=pose, mirror=False)
             f2 = fit_joints_2d(model, cam, target.expand(len(flips), -1, -1), names, x0=f3.x, free=pose,
-                               pose_prior=pose_prior, proportion_prior=proportion_prior)
+                               pose_prior=pose_prior, proportion_prior=proportion_prior,
+                               upright_sigma=cfg.upright_sigma)
             cands.append(f2.x)
     X = torch.cat(cands)
     reproj = (cam.project(model.joints(X)[:, idx])[0] - target).norm(dim=-1).mean(1)

@@ -30,7 +30,7 @@ from ..image import FeatureConfig, compute_features
 from ..model import BodyModel
 from ..progress import Progress
 from .hypotheses import MHTConfig, MultipleHypothesisTracker, carry
-from .initialize import initialize_from_clicks
+from .initialize import InitConfig, initialize_from_clicks
 from .particles import CovarianceScaledTracker, CSSConfig, ParticleTracker, PFConfig
 
 METHODS = ("mht", "single", "css", "condensation", "apf")
@@ -60,6 +60,10 @@ POSE_DEFAULTS = {"arm": 0.3, "human": 1.0}
 # 60.0 / 53.6 mm, 3.93 / 3.40 px (0.4: 59.3 mm). The body keeps 0.4: at 0.6 nodes passing behind
 # the other leg make a knee's cost jump by 37 % of its range in one degree (tests/test_cost.py).
 OCCLUSION_DEFAULTS = {"arm": 0.6, "human": 0.4}
+
+# σ (rad) of a body initialisation's pull of the root's pitch and roll to upright
+# (``InitConfig.upright_sigma``; None: ``torchtrack.ik.rest_prior``'s 5 rad, hardly any pull).
+UPRIGHT_DEFAULT = None
 
 # frames with a longer side above this are tracked resampled to it (``track_sequence(max_size=)``;
 # 0: at their own size). Off by default: on five motion-capture clips rendered at 1280x960, tracking
@@ -123,7 +127,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
                    flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float | None = None, memory: float = 0.0, jumps: int = 0,
                    pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
-                   k_occ: float | None = None,
+                   k_occ: float | None = None, upright_sigma: float | None = None,
                    pipeline: bool | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
@@ -138,6 +142,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     body; or ``cost``'s when ``cost`` is given).
     ``k_occ``: eq. 5's k, an occluded node costs k ν_node (``CostConfig.k_occ``; default
     ``OCCLUSION_DEFAULTS`` per model kind: 0.6 for an arm, 0.4 for a body; or ``cost``'s).
+    ``upright_sigma``: σ (radians) of the initialisation's pull of the root's pitch and roll to
+    upright (``InitConfig.upright_sigma``; default ``UPRIGHT_DEFAULT`` for a body; an arm's torso
+    is held upright anyway).
     ``max_size``: frames whose longer side exceeds this many pixels are tracked resampled to it
     (the camera and clicks with them; ``joints2d`` and the overlay stay in the frames' own pixels;
     0, the default: track at full size; see ``MAX_SIZE``).
@@ -162,6 +169,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--pf-start", pf_start in ("best", "pool"), pf_start),
               ("--pose-sigma", pose_sigma is None or pose_sigma >= 0, pose_sigma),
               ("--k-occ", k_occ is None or k_occ >= 0, k_occ),
+              ("--upright-sigma", upright_sigma is None or upright_sigma > 0, upright_sigma),
               ("--max-size", isinstance(max_size, int) and max_size >= 0, max_size)]
     for opt, ok, v in checks:
         if not ok or (isinstance(v, float) and v != v):
@@ -212,6 +220,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         cost = replace(cost, k_occ=k_occ)
     # the initialisation's cost: an arm's takes the tracking k, a body's keeps the defaults (k = 0.1)
     init_cost = CostConfig(k_occ=cost.k_occ) if kind == "arm" else None
+    init_cfg = InitConfig(upright_sigma=upright_sigma if upright_sigma is not None else
+                          (None if kind == "arm" else UPRIGHT_DEFAULT))
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
                     dynamics=dynamics, memory=memory, jumps=jumps)
@@ -239,7 +249,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
                         "factor": cfg.factor, "iterations": cfg.iterations, "velocity": cfg.velocity, "seed": seed,
                         "frames": [rng.start, rng.stop], "robust": cost.robust, "pose_sigma": cost.pose_sigma,
-                        "k_occ": cost.k_occ,
+                        "k_occ": cost.k_occ, "upright_sigma": init_cfg.upright_sigma,
                         "flow_preset": flow_preset, "flow_refinement": flow_refinement, "dynamics": dynamics, "memory": memory, "jumps": jumps,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size)}}
@@ -276,13 +286,13 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     ti = time.perf_counter()
                     # one initialisation for every method: the paper's pool size (or more), cut to k
                     k_init = max(cfg.hypotheses, d["hypotheses"])
-                    key = (name, k_init, rng.start, None if init_cost is None else init_cost.k_occ)
+                    key = (name, k_init, rng.start, None if init_cost is None else init_cost.k_occ, init_cfg.upright_sigma)
                     if init_cache is not None and key in init_cache:
                         pool, info = init_cache[key]
                         pool = pool.clone()
                     else:
                         pool, info = initialize_from_clicks(m, cam, feats, ini, k=k_init, body_clicks=body_clicks,
-                                                            cost=init_cost)
+                                                            cost=init_cost, config=init_cfg)
                         if init_cache is not None:
                             init_cache[key] = (pool.clone(), info)
                     if not particle:
