@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """How far in 3D is the initialisation from the truth? Prints one JSON object.
 
-    python scripts/init_check.py --out DIR [--pose-prior 0.3] [--proportion-prior 0.2] [--upright-sigma 5]
+    python scripts/init_check.py --out DIR [--pose-prior 0.3] [--proportion-prior 0.2] [--upright-sigma 0.5]
                                   [--set ten|heldout|far|...] [--frames 40]
 
 Makes (once, under DIR/seq, as ``scripts/track_set.py`` does) the body sequences of
@@ -29,7 +29,7 @@ def main():
     ap.add_argument("--proportion-prior", type=float, default=None,
                     help="InitConfig.proportion_prior (relative; default 0.2)")
     ap.add_argument("--upright-sigma", type=float, default=None,
-                    help="InitConfig.upright_sigma (rad; default: rest_prior's, 5 rad)")
+                    help="InitConfig.upright_sigma (rad; default: InitConfig's, 0.5 for a body since session 11)")
     ap.add_argument("--set", default=None, help="a track_set set (default: the bodies of ten and heldout)")
     ap.add_argument("--frames", type=int, default=40, help="frames of the sequences it makes")
     args = ap.parse_args()

@@ -307,6 +307,33 @@ def test_prior_soft_box_and_gaussian(scene):
     assert torch.allclose(g.double(), ga, atol=1e-4)
 
 
+def test_upright_prior(scene):
+    """CostConfig.upright_sigma adds ½ (pitch² + roll²) / (σ² N) to the prior (root pitch and
+    roll only), with its gradient and Hessian, and adds to the pose pull, not replaces it."""
+    m, cam, f, xp, x = scene
+    L = m.layout
+    y = x.clone()
+    y[L.index("root_pitch")] += 0.2
+    y[L.index("root_roll")] -= 0.1
+    y[L.index("root_yaw")] += 0.3
+    y[L.index("l_elbow_flex")] += 0.4
+    N = m.n_nodes
+    for ps in (0.0, 1.0):
+        base = Objective(m, cam, f, CostConfig(pose_sigma=ps))
+        up = Objective(m, cam, f, CostConfig(pose_sigma=ps, upright_sigma=0.5))
+        dp = y - L.default
+        want = 0.5 * (float(dp[L.index("root_pitch")]) ** 2 + float(dp[L.index("root_roll")]) ** 2) / (0.25 * N)
+        assert abs(float(up.prior(y[None])[0] - base.prior(y[None])[0]) - want) < 1e-6
+        (g0, h0), (g1, h1) = base.prior_gradient_hessian(y[None]), up.prior_gradient_hessian(y[None])
+        dg, dh = (g1 - g0)[0], (h1 - h0)[0]
+        for n in L.names:
+            i = L.index(n)
+            if n in ("root_pitch", "root_roll"):
+                assert abs(float(dh[i]) - 1 / (0.25 * N)) < 1e-9 and abs(float(dg[i] - dp[i] / (0.25 * N))) < 1e-8
+            else:
+                assert float(dg[i]) == 0.0 and float(dh[i]) == 0.0, n
+
+
 def test_linearised_residual_jacobians_match_finite_differences(scene):
     m64 = BodyModel("human", dtype=torch.float64)
     _, cam, f, xp, x = scene

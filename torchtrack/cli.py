@@ -211,7 +211,7 @@ def cmd_track(args) -> int:
                          iterations=args.iterations, progress=not args.quiet, velocity=args.velocity,
                          particles=args.particles, layers=args.layers, survival=args.survival,
                          diffusion=args.diffusion, samples=args.samples, css_scale=args.css_scale,
-                         flow_preset=args.flow_preset, flow_refinement=args.flow_refinement, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps, pose_sigma=args.pose_sigma, k_occ=args.k_occ, upright_sigma=args.upright_sigma,
+                         flow_preset=args.flow_preset, flow_refinement=args.flow_refinement, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps, pose_sigma=args.pose_sigma, k_occ=args.k_occ, upright_sigma=args.upright_sigma, track_upright_sigma=args.track_upright_sigma,
                          pf_start=args.pf_start, max_size=args.max_size)
     write_result(res, args.out)
     t = res["time_per_frame"]
@@ -375,7 +375,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "0.4 for a body; the cost's own default, 0.1, made hiding a limb nearly free)")
     p.add_argument("--upright-sigma", type=float, default=None,
                    help="sigma (radians) of a body initialisation's pull of the root's pitch and roll to upright "
-                        "(default: run.UPRIGHT_DEFAULT)")
+                        "(default 0.5; 5 before session 11: hardly any)")
+    p.add_argument("--track-upright-sigma", type=float, default=None,
+                   help="sigma (radians) of the same pull in the tracking cost (default 0: none)")
     p.add_argument("--pose-sigma", type=float, default=None,
                    help="sigma (radians) of the cost's pull of the joint angles to the rest pose, which picks the "
                         "less extreme of a limb's depth branches (default: 0.3 for an arm, 1 for a body; 0: none, the paper)")

@@ -70,6 +70,8 @@ class CostConfig:
         pose_sigma: σ (radians) of a weak Gaussian pull of the joint angles towards the rest pose, in
             units of the total cost (0: none). Among poses the image cannot tell apart (a limb's
             depth flip), it prefers the less extreme.
+        upright_sigma: σ (radians) of a weak Gaussian pull of the root's pitch and roll to upright
+            (the tracking world's −y up, ``Camera.gravity_aligned``), in the same units (0: none).
         weak_edge_cost: β, a candidate of weight w costs ρ(e²) + β (1 − w) ρ_out.
         assign_temperature: T (units of ν) of the soft assignment over a node's candidates.
         backing_offset: pixels outside a contour node where the pool's z-buffer is read: if
@@ -92,6 +94,7 @@ class CostConfig:
     occlusion_tol: float = 0.02
     prior_weight: float = 1.0
     pose_sigma: float = 0.0
+    upright_sigma: float = 0.0
     weak_edge_cost: float = 1.0
     assign_temperature: float = 0.5
     backing_offset: float = 4.0
@@ -210,10 +213,16 @@ class Objective:
         ``value`` also f_p first."""
         L = self.model.layout
         f, g, h = L.prior_box(x, self.cfg.prior_weight)
-        if self.cfg.pose_sigma:
+        if self.cfg.pose_sigma or self.cfg.upright_sigma:
             if self._pose_prec is None:
                 kw = dict(dtype=x.dtype, device=x.device)
-                self._pose_prec = L.mask("joint").to(**kw) / (self.cfg.pose_sigma ** 2 * self.model.n_nodes)
+                prec, N = torch.zeros(L.dim, **kw), self.model.n_nodes
+                if self.cfg.pose_sigma:
+                    prec = prec + L.mask("joint").to(**kw) / (self.cfg.pose_sigma ** 2 * N)
+                if self.cfg.upright_sigma:
+                    up = torch.tensor([n in ("root_pitch", "root_roll") for n in L.names], device=x.device)
+                    prec = prec + up.to(**kw) / (self.cfg.upright_sigma ** 2 * N)
+                self._pose_prec = prec
                 self._pose_mean = L.default.to(**kw)
             d = x - self._pose_mean
             f = f + 0.5 * (d * d * self._pose_prec).sum(-1)

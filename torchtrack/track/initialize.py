@@ -30,6 +30,18 @@ from .hypotheses import prune, uncertain_directions
 from .jumps import depth_flips
 
 
+# σ (rad) of a body initialisation's pull of the root's pitch and roll to upright in stage 1
+# (``InitConfig.upright_sigma``'s default for a body; before session 11, ``torchtrack.ik.rest_prior``'s
+# 5 rad, hardly any pull).
+# Session 11 (scripts/track_set.py, one run per sequence, this machine): seen from 9 m (--set far,
+# six clips; weak perspective, where the clicks hardly fix the body's lean in depth) the 5 rad fit
+# leaned whole bodies back by up to 40° (the punch 293 mm); σ = 0.5 took the six from 184.6 to
+# 149.8 mm mean, every one better (frame 0, scripts/init_check.py: 145.2 -> 113.1 mm); at the
+# usual distance (--set ten and heldout, 15 bodies) 136.0 -> 136.4 mm, 2D 8.48 -> 7.98 px (frame 0:
+# 109.5 -> 109.6 mm). σ = 0.3: far 153.8, usual 141.0 mm (c1615 lost). 1 rad: far frame 0 141.1.
+BODY_UPRIGHT_SIGMA = 0.5
+
+
 @dataclass
 class InitConfig:
     click_sigma: float = 3.0        # px, the clicks' error distribution in stages 2–3
@@ -42,7 +54,7 @@ class InitConfig:
     pose_prior: float | None = None
     proportion_prior: float | None = None
     # stage 1's pull of the root's pitch and roll to upright (σ, rad; ``torchtrack.ik.rest_prior``);
-    # None: its default (5 rad for a body, i.e. hardly any; 0.3 for an arm's torso)
+    # None: ``BODY_UPRIGHT_SIGMA`` for a body, rest_prior's 0.3 for an arm's torso
     upright_sigma: float | None = None
 
     def priors(self, model) -> tuple[float, float]:
@@ -50,6 +62,12 @@ class InitConfig:
         pp = self.pose_prior if self.pose_prior is not None else (1.0 if model.is_arm else 0.3)
         ps = self.proportion_prior if self.proportion_prior is not None else (0.05 if model.is_arm else 0.2)
         return pp, ps
+
+    def upright(self, model) -> float | None:
+        """σ (rad) of stage 1's pull to upright for ``model`` (None: ``rest_prior``'s default)."""
+        if self.upright_sigma is not None:
+            return self.upright_sigma
+        return None if model.is_arm else BODY_UPRIGHT_SIGMA
 
 
 class SumProblem:
@@ -220,7 +238,7 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
         # rarely tell them apart, the image will)
         s1x = fit_joints_2d(model, cam, target, names, free=("x_a", "x_i"), mirror=True, all_starts=True,
                             pose_prior=pose_prior, proportion_prior=proportion_prior,
-                            upright_sigma=cfg.upright_sigma).x
+                            upright_sigma=cfg.upright(model)).x
     r1 = (cam.project(model.joints(s1x)[:, idx])[0] - target).norm(dim=-1).mean(1)
     best1 = int(torch.argmin(r1))
     # depth flips of each clicked bone of the best stage-1 fit (an arm: of each torso's), refitted
@@ -233,7 +251,7 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
             f3 = fit_joints_3d(model, flips, x0=x1.expand(len(flips), -1), free=pose, mirror=False)
             f2 = fit_joints_2d(model, cam, target.expand(len(flips), -1, -1), names, x0=f3.x, free=pose,
                                pose_prior=pose_prior, proportion_prior=proportion_prior,
-                               upright_sigma=cfg.upright_sigma)
+                               upright_sigma=cfg.upright(model))
             cands.append(f2.x)
     X = torch.cat(cands)
     reproj = (cam.project(model.joints(X)[:, idx])[0] - target).norm(dim=-1).mean(1)

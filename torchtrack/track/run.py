@@ -30,7 +30,7 @@ from ..image import FeatureConfig, compute_features
 from ..model import BodyModel
 from ..progress import Progress
 from .hypotheses import MHTConfig, MultipleHypothesisTracker, carry
-from .initialize import InitConfig, initialize_from_clicks
+from .initialize import BODY_UPRIGHT_SIGMA, InitConfig, initialize_from_clicks
 from .particles import CovarianceScaledTracker, CSSConfig, ParticleTracker, PFConfig
 
 METHODS = ("mht", "single", "css", "condensation", "apf")
@@ -61,9 +61,8 @@ POSE_DEFAULTS = {"arm": 0.3, "human": 1.0}
 # the other leg make a knee's cost jump by 37 % of its range in one degree (tests/test_cost.py).
 OCCLUSION_DEFAULTS = {"arm": 0.6, "human": 0.4}
 
-# σ (rad) of a body initialisation's pull of the root's pitch and roll to upright
-# (``InitConfig.upright_sigma``; None: ``torchtrack.ik.rest_prior``'s 5 rad, hardly any pull).
-UPRIGHT_DEFAULT = None
+# σ (rad) of a body initialisation's pull of the root's pitch and roll to upright (see there)
+UPRIGHT_DEFAULT = BODY_UPRIGHT_SIGMA
 
 # frames with a longer side above this are tracked resampled to it (``track_sequence(max_size=)``;
 # 0: at their own size). Off by default: on five motion-capture clips rendered at 1280x960, tracking
@@ -128,6 +127,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float | None = None, memory: float = 0.0, jumps: int = 0,
                    pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
                    k_occ: float | None = None, upright_sigma: float | None = None,
+                   track_upright_sigma: float | None = None,
                    pipeline: bool | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
@@ -143,8 +143,10 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``k_occ``: eq. 5's k, an occluded node costs k ν_node (``CostConfig.k_occ``; default
     ``OCCLUSION_DEFAULTS`` per model kind: 0.6 for an arm, 0.4 for a body; or ``cost``'s).
     ``upright_sigma``: σ (radians) of the initialisation's pull of the root's pitch and roll to
-    upright (``InitConfig.upright_sigma``; default ``UPRIGHT_DEFAULT`` for a body; an arm's torso
-    is held upright anyway).
+    upright (``InitConfig.upright_sigma``; default ``UPRIGHT_DEFAULT`` = 0.5 for a body; an arm's
+    torso is held upright anyway).
+    ``track_upright_sigma``: σ (radians) of the same pull in the tracking cost
+    (``CostConfig.upright_sigma``; default 0: none).
     ``max_size``: frames whose longer side exceeds this many pixels are tracked resampled to it
     (the camera and clicks with them; ``joints2d`` and the overlay stay in the frames' own pixels;
     0, the default: track at full size; see ``MAX_SIZE``).
@@ -170,6 +172,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--pose-sigma", pose_sigma is None or pose_sigma >= 0, pose_sigma),
               ("--k-occ", k_occ is None or k_occ >= 0, k_occ),
               ("--upright-sigma", upright_sigma is None or upright_sigma > 0, upright_sigma),
+              ("--track-upright-sigma", track_upright_sigma is None or track_upright_sigma >= 0, track_upright_sigma),
               ("--max-size", isinstance(max_size, int) and max_size >= 0, max_size)]
     for opt, ok, v in checks:
         if not ok or (isinstance(v, float) and v != v):
@@ -218,10 +221,11 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         cost = replace(cost, pose_sigma=pose_sigma)
     if k_occ is not None:
         cost = replace(cost, k_occ=k_occ)
+    if track_upright_sigma is not None:
+        cost = replace(cost, upright_sigma=track_upright_sigma)
     # the initialisation's cost: an arm's takes the tracking k, a body's keeps the defaults (k = 0.1)
     init_cost = CostConfig(k_occ=cost.k_occ) if kind == "arm" else None
-    init_cfg = InitConfig(upright_sigma=upright_sigma if upright_sigma is not None else
-                          (None if kind == "arm" else UPRIGHT_DEFAULT))
+    init_cfg = InitConfig(upright_sigma=upright_sigma)
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
                     dynamics=dynamics, memory=memory, jumps=jumps)
@@ -249,7 +253,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
                         "factor": cfg.factor, "iterations": cfg.iterations, "velocity": cfg.velocity, "seed": seed,
                         "frames": [rng.start, rng.stop], "robust": cost.robust, "pose_sigma": cost.pose_sigma,
-                        "k_occ": cost.k_occ, "upright_sigma": init_cfg.upright_sigma,
+                        "k_occ": cost.k_occ, "upright_sigma": init_cfg.upright(m),
+                        "track_upright_sigma": cost.upright_sigma,
                         "flow_preset": flow_preset, "flow_refinement": flow_refinement, "dynamics": dynamics, "memory": memory, "jumps": jumps,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size)}}
@@ -286,7 +291,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     ti = time.perf_counter()
                     # one initialisation for every method: the paper's pool size (or more), cut to k
                     k_init = max(cfg.hypotheses, d["hypotheses"])
-                    key = (name, k_init, rng.start, None if init_cost is None else init_cost.k_occ, init_cfg.upright_sigma)
+                    key = (name, k_init, rng.start, None if init_cost is None else init_cost.k_occ, init_cfg.upright(m))
                     if init_cache is not None and key in init_cache:
                         pool, info = init_cache[key]
                         pool = pool.clone()
