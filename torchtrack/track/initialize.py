@@ -54,7 +54,7 @@ class InitConfig:
     pose_prior: float | None = None
     proportion_prior: float | None = None
     # stage 1's pull of the root's pitch and roll to upright (σ, rad; ``torchtrack.ik.rest_prior``);
-    # None: ``BODY_UPRIGHT_SIGMA`` for a body, rest_prior's 0.3 for an arm's torso
+    # None: ``BODY_UPRIGHT_SIGMA``; a body's only (an arm's torso is held upright)
     upright_sigma: float | None = None
 
     def priors(self, model) -> tuple[float, float]:
@@ -64,10 +64,11 @@ class InitConfig:
         return pp, ps
 
     def upright(self, model) -> float | None:
-        """σ (rad) of stage 1's pull to upright for ``model`` (None: ``rest_prior``'s default)."""
-        if self.upright_sigma is not None:
-            return self.upright_sigma
-        return None if model.is_arm else BODY_UPRIGHT_SIGMA
+        """σ (rad) of stage 1's pull to upright for a body ``model``; None (``rest_prior``'s
+        default) for an arm, whose torso the initialisation holds upright itself."""
+        if model.is_arm:
+            return None
+        return BODY_UPRIGHT_SIGMA if self.upright_sigma is None else self.upright_sigma
 
 
 class SumProblem:
