@@ -39,6 +39,7 @@ from .jumps import depth_flips
 # 149.8 mm mean, every one better (frame 0, scripts/init_check.py: 145.2 -> 113.1 mm); at the
 # usual distance (--set ten and heldout, 15 bodies) 136.0 -> 136.4 mm, 2D 8.48 -> 7.98 px (frame 0:
 # 109.5 -> 109.6 mm). σ = 0.3: far 153.8, usual 141.0 mm (c1615 lost). 1 rad: far frame 0 141.1.
+# The body experiment's four seeds, three runs each: 70.0 ± 2.4 -> 71.5 ± 0.3 mm (within the noise).
 BODY_UPRIGHT_SIGMA = 0.5
 
 
