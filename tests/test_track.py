@@ -14,7 +14,8 @@ from torchtrack import BodyModel, Camera, InputError
 from torchtrack.data.sequence import GroundTruth
 from torchtrack.eval.metrics import evaluate, procrustes_align
 from torchtrack.track import depth_flips, initialize_from_clicks, prune, uncertain_directions
-from torchtrack.track.run import OCCLUSION_DEFAULTS, UPRIGHT_DEFAULT
+from torchtrack.track.initialize import BODY_UPRIGHT_SIGMA
+from torchtrack.track.run import OCCLUSION_DEFAULTS
 
 D = math.pi / 180
 
@@ -202,7 +203,7 @@ def test_track_and_evaluate_cli(body_seq, tmp_path):
     assert res["settings"]["method"] == "mht" and len(res["time_per_frame"]) == T
     assert (res["settings"]["flow_preset"], res["settings"]["flow_refinement"]) == ("medium", 0)   # a body's flow
     assert res["settings"]["k_occ"] == OCCLUSION_DEFAULTS["human"]                                   # a body's eq. 5 k
-    assert (res["settings"]["upright_sigma"], res["settings"]["track_upright_sigma"]) == (UPRIGHT_DEFAULT, 0.0)
+    assert (res["settings"]["upright_sigma"], res["settings"]["track_upright_sigma"]) == (BODY_UPRIGHT_SIGMA, 0.0)
     assert ov.is_file() and ov.stat().st_size > 1000
     r = subprocess.run([sys.executable, "-m", "torchtrack", "evaluate", str(out), str(body_seq / "gt.json"),
                         "--plot", str(tmp_path / "err.png")], capture_output=True, text=True)

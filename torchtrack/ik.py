@@ -16,6 +16,7 @@ import torch
 from .camera import Camera
 from .errors import InputError
 from .model import BodyModel
+from .model.kinematics import TILT
 from .optim import LeastSquares, OptimOptions, OptimResult, minimize
 
 
@@ -338,7 +339,7 @@ def rest_prior(model: BodyModel, pose_prior: float | None = None, upright_sigma:
     kw = dict(dtype=dtype or model.dtype, device=device or model.device)
     upright = torch.zeros(L.dim, **kw)                                  # weak: resolves pelvis pitch vs spine
     arm = model.is_arm
-    for n in ("root_pitch", "root_roll"):                               # and hips, which joints cannot see
+    for n in TILT:                                                      # and hips, which joints cannot see
         upright[L.index(n)] = 1.0 / (upright_sigma or (0.3 if arm else 5.0)) ** 2   # an arm's torso: upright
     centre = torch.zeros(L.dim, **kw)
     if pose_prior:

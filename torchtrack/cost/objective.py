@@ -42,6 +42,7 @@ from ..camera import Camera
 from ..image import FrameFeatures
 from ..model import BodyModel
 from ..model.body import RigidRows
+from ..model.kinematics import TILT
 from .association import EdgeAssociation, associate_edges
 from .robust import robust
 from .visibility import RimPoints, Visibility, node_visibility, rim_points
@@ -220,7 +221,7 @@ class Objective:
                 if self.cfg.pose_sigma:
                     prec = prec + L.mask("joint").to(**kw) / (self.cfg.pose_sigma ** 2 * N)
                 if self.cfg.upright_sigma:
-                    up = torch.tensor([n in ("root_pitch", "root_roll") for n in L.names], device=x.device)
+                    up = torch.tensor([n in TILT for n in L.names], device=x.device)
                     prec = prec + up.to(**kw) / (self.cfg.upright_sigma ** 2 * N)
                 self._pose_prec = prec
                 self._pose_mean = L.default.to(**kw)

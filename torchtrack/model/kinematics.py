@@ -25,6 +25,7 @@ from .superquadric import SHAPE_PARAMS
 
 MODELS_DIR = Path(os.environ.get("TORCHTRACK_MODELS", Path(__file__).resolve().parents[2] / "models"))
 BUILTIN_MODELS = ("human", "arm", "arm_left")
+TILT = ("root_pitch", "root_roll")   # the root angles that tilt a body away from upright
 
 # Physical ranges (hard bounds) of the superquadric parameters and their metric scales.
 SHAPE_BOUNDS = {"a1": (0.005, 0.6), "a2": (0.005, 0.6), "a3": (0.01, 0.8), "eps1": (0.1, 1.9),

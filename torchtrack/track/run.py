@@ -30,7 +30,7 @@ from ..image import FeatureConfig, compute_features
 from ..model import BodyModel
 from ..progress import Progress
 from .hypotheses import MHTConfig, MultipleHypothesisTracker, carry
-from .initialize import BODY_UPRIGHT_SIGMA, InitConfig, initialize_from_clicks
+from .initialize import InitConfig, initialize_from_clicks
 from .particles import CovarianceScaledTracker, CSSConfig, ParticleTracker, PFConfig
 
 METHODS = ("mht", "single", "css", "condensation", "apf")
@@ -60,9 +60,6 @@ POSE_DEFAULTS = {"arm": 0.3, "human": 1.0}
 # 60.0 / 53.6 mm, 3.93 / 3.40 px (0.4: 59.3 mm). The body keeps 0.4: at 0.6 nodes passing behind
 # the other leg make a knee's cost jump by 37 % of its range in one degree (tests/test_cost.py).
 OCCLUSION_DEFAULTS = {"arm": 0.6, "human": 0.4}
-
-# σ (rad) of a body initialisation's pull of the root's pitch and roll to upright (see there)
-UPRIGHT_DEFAULT = BODY_UPRIGHT_SIGMA
 
 # frames with a longer side above this are tracked resampled to it (``track_sequence(max_size=)``;
 # 0: at their own size). Off by default: on five motion-capture clips rendered at 1280x960, tracking
@@ -143,7 +140,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``k_occ``: eq. 5's k, an occluded node costs k ν_node (``CostConfig.k_occ``; default
     ``OCCLUSION_DEFAULTS`` per model kind: 0.6 for an arm, 0.4 for a body; or ``cost``'s).
     ``upright_sigma``: σ (radians) of the initialisation's pull of the root's pitch and roll to
-    upright (``InitConfig.upright_sigma``; default ``UPRIGHT_DEFAULT`` = 0.5 for a body; an arm's
+    upright (``InitConfig.upright_sigma``; default ``initialize.BODY_UPRIGHT_SIGMA`` = 0.5 for a body; an arm's
     torso is held upright anyway).
     ``track_upright_sigma``: σ (radians) of the same pull in the tracking cost
     (``CostConfig.upright_sigma``; default 0: none).
