@@ -2,7 +2,7 @@
 """Track a set of sequences made from the motion-capture clips and print per-sequence and mean
 errors as JSON: how session 5 judged tracking changes (README, "Tracking").
 
-    python scripts/track_set.py --out DIR [--set ten|heldout|arms|bodies|mocap_arms|far|all] [--frames 40]
+    python scripts/track_set.py --out DIR [--set ten|heldout|arms|bodies|mocap_arms|far|foreign|all] [--frames 40]
                                 [--jitter N [--jitter-px 0.001]]
                                 [--set-kw velocity=1.0 --set-kw flow_preset='"medium"' ...]
 
@@ -17,7 +17,8 @@ loses), and with ``--keep`` each result.json under DIR/result. The sets: ``ten``
 raise-both-hands and bow, FAIR jumping), ``heldout`` (Bandai kick, walk-turn-left and
 wave-right-hand, CMU jumping jacks, martial 04 and 16_15), ``arms`` (the arm experiment with seeds
 0-3), ``bodies`` (the body experiment with seeds 0-3: mht against ``--set-kw method='"single"'``), ``mocap_arms`` (nine of the body sequences, each tracked with ``--model arm`` on the arm
-that moves more, from the sequence's full clicks), ``far`` (six of the clips seen from 9 m), ``all`` (the first three).
+that moves more, from the sequence's full clicks), ``far`` (six of the clips seen from 9 m), ``foreign`` (eight clips rendered as a body
+that is not the tracker's: ``synth --body skeleton``), ``all`` (the first three).
 """
 import argparse
 import ast
@@ -51,6 +52,11 @@ SYNTH = {   # name: (clip under MOCAP, azimuth, extra synth options)
 # clicks' depth cues are weakest; session 11)
 FAR = ("walk_07_03", "punch", "raise", "bow", "kick", "jjacks")
 SYNTH.update({f"{n}_far": (SYNTH[n][0], SYNTH[n][1], SYNTH[n][2] + ["--distance", "9"]) for n in FAR})
+# a body that is not the tracker's (``synth --body skeleton``: capsules on the clip's own joints,
+# its own bone lengths and joint centres as the truth; build and clothes from the seed; session 12)
+FOREIGN = ("walk_07_03", "jump_13_32", "wave_fair", "punch", "raise", "bow", "kick", "jjacks")
+SYNTH.update({f"{n}_fb": (SYNTH[n][0], SYNTH[n][1], SYNTH[n][2] + ["--body", "skeleton", "--seed", str(k)])
+              for k, n in enumerate(FOREIGN)})
 EXPERIMENTS = {"body6": ("body", 0), "arm6": ("arm", 0), "arm_s1": ("arm", 1), "arm_s2": ("arm", 2), "arm_s3": ("arm", 3),
                "body_s1": ("body", 1), "body_s2": ("body", 2), "body_s3": ("body", 3)}
 SETS = {"ten": ["walk_07_03", "dance_05_15", "jump_13_32", "wave_fair", "body6", "arm6", "punch", "raise", "bow", "fjump"],
@@ -62,6 +68,7 @@ SETS = {"ten": ["walk_07_03", "dance_05_15", "jump_13_32", "wave_fair", "body6",
 SETS["mocap_arms"] = [f"{n}:arm" for n in ("bwave", "punch", "raise", "wave_fair", "dance_05_15", "jump_13_32", "bow",
                                            "fjump", "walk_07_03")]
 SETS["far"] = [f"{n}_far" for n in FAR]
+SETS["foreign"] = [f"{n}_fb" for n in FOREIGN]
 SETS["all"] = list(dict.fromkeys(SETS["ten"] + SETS["heldout"] + SETS["arms"]))
 
 

@@ -257,7 +257,7 @@ def cmd_synth(args) -> int:
                          step=args.step, start=args.start, frames=args.frames, background=args.background,
                          noise=args.noise, mismatch=args.mismatch, click_noise=args.click_noise, seed=args.seed,
                          width=args.width, height=args.height, fov=args.fov, units=args.units,
-                         progress=not args.quiet)
+                         progress=not args.quiet, body=args.body)
     print(json.dumps(out))
     return 0
 
@@ -418,6 +418,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mismatch", type=float, default=1.0, help="shape mismatch scale (0: the fitted shape)")
     p.add_argument("--click-noise", type=float, default=2.0, help="uniform noise (± px) on init.json's clicks")
     p.add_argument("--units", default="auto", help="auto | m | cm | mm | inch | cmu")
+    p.add_argument("--body", choices=("model", "skeleton"), default="model",
+                   help="model: the tracker's body retargeted onto the clip; skeleton: a body that is not the "
+                        "tracker's (capsules on the clip's own joints, build and clothes from --seed)")
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
     p.add_argument("--fov", type=float, default=50.0, help="horizontal field of view, degrees")

@@ -18,7 +18,7 @@ import torch
 
 from ..camera import Camera
 from ..errors import InputError
-from ..model import BodyModel
+from ..model import JOINTS15, BodyModel
 from ..progress import Progress
 from .bvh import read_bvh
 from .retarget import retarget, skeleton_targets, to_world
@@ -58,7 +58,7 @@ def synth_from_bvh(bvh, out, distance: float | str = "auto", azimuth: float = 0.
                    step: int | None = None, start: int | None = None, frames: int | None = None,
                    background=None, noise: float = 2.5, mismatch: float = 1.0, click_noise: float = 2.0,
                    seed: int = 0, width: int = 640, height: int = 480, fov: float = 50.0, units: str = "auto",
-                   progress: bool = True) -> dict:
+                   progress: bool = True, body: str = "model") -> dict:
     """Render the BVH clip ``bvh`` into the sequence folder ``out``; returns a summary dict.
 
     Args:
@@ -67,6 +67,10 @@ def synth_from_bvh(bvh, out, distance: float | str = "auto", azimuth: float = 0.
             T-pose and blend, else 0). frames: at most this many output frames.
         mismatch: scale of the rendered body's deviation from the tracker's default shape (0: none).
         click_noise: uniform noise (± px) on the init.json clicks.
+        body: ``"model"`` (the tracker's body model retargeted onto the clip, with ``mismatch``) or
+            ``"skeleton"`` (``SkeletonBody``: capsules on the clip's own joints, a build and clothing
+            drawn from ``seed``; its ground truth is the skeleton's joints; no retargeting, so no
+            poses.json).
     """
     from ..data.experiments import SHARED_BACKGROUND, mismatch as apply_mismatch
     from ..data.synth import Renderer, load_background, procedural_background
@@ -86,15 +90,20 @@ def synth_from_bvh(bvh, out, distance: float | str = "auto", azimuth: float = 0.
         idx = idx[:frames]
     if len(idx) == 0:
         raise InputError(f"start {start} is beyond the clip's {len(motion)} frames", None, "--start")
+    if body not in ("model", "skeleton"):
+        raise InputError(f"unknown body '{body}' (model, skeleton)", None, "--body")
     world = to_world(targets, family, units)
     W = world.joints[idx]
     W = W - np.array([W[0, 0, 0], 0.0, W[0, 0, 2]])        # the first output frame's pelvis over the origin
+    fps = motion.fps / step if motion.fps > 0 else 30.0
+    if body == "skeleton":
+        return _synth_skeleton(W, out, bvh, family, world, idx, start, step, fps, distance, azimuth, elevation,
+                               background, noise, click_noise, seed, width, height, fov, progress)
     model = BodyModel("human", dtype=torch.float64)
     with Progress(len(idx), "retarget", enabled=progress) as bar:
         rt = retarget(model, W, progress=bar)
     poses = rt.poses
     poses = apply_mismatch(model.layout, poses, seed, mismatch) if mismatch else poses
-    fps = motion.fps / step if motion.fps > 0 else 30.0
     gtj = model.joints(poses)                                # the rendered body's joints
     cam = place_camera(gtj.numpy(), distance, azimuth, elevation, width, height, fov, fps)
     if background is None:
@@ -117,7 +126,15 @@ def synth_from_bvh(bvh, out, distance: float | str = "auto", azimuth: float = 0.
               "cold_refits": rt.cold}
     with Progress(len(idx), "render", enabled=progress) as bar:
         path = r.write_sequence(out, poses, progress=bar.update, extra={"retarget.json": report})
-    ini_p = Path(path) / "init.json"
+    _noisy_clicks(Path(path) / "init.json", click_noise, seed)
+    return {"sequence": str(path), "frames": len(idx), **{k: report[k] for k in
+            ("family", "unit", "up", "fps", "step", "start")}, "retarget_error_cm": report["retarget_error_cm"]["mean"],
+            "camera_distance_m": round(float((cam.center - torch.as_tensor(gtj.reshape(-1, 3).mean(0),
+                                                                             dtype=cam.center.dtype)).norm()), 3)}
+
+
+def _noisy_clicks(ini_p: Path, click_noise: float, seed: int) -> None:
+    """Add uniform ±click_noise px to the clicks of ``init.json`` (rewritten atomically)."""
     ini = json.loads(ini_p.read_text())
     g = np.random.default_rng(seed + 1)
     ini["joints2d"] = {k: [round(v[0] + float(g.uniform(-click_noise, click_noise)), 2),
@@ -126,7 +143,52 @@ def synth_from_bvh(bvh, out, distance: float | str = "auto", azimuth: float = 0.
     tmp = ini_p.with_name("init.json.part")
     tmp.write_text(json.dumps(ini, indent=1) + "\n")
     tmp.replace(ini_p)
-    return {"sequence": str(path), "frames": len(idx), **{k: report[k] for k in
-            ("family", "unit", "up", "fps", "step", "start")}, "retarget_error_cm": report["retarget_error_cm"]["mean"],
-            "camera_distance_m": round(float((cam.center - torch.as_tensor(gtj.reshape(-1, 3).mean(0),
-                                                                             dtype=cam.center.dtype)).norm()), 3)}
+
+
+def _synth_skeleton(W, out, bvh, family, world, idx, start, step, fps, distance, azimuth, elevation,
+                    background, noise, click_noise, seed, width, height, fov, progress) -> dict:
+    """``synth_from_bvh`` with ``body="skeleton"``: render the clip's own skeleton (``SkeletonBody``)."""
+    from ..data.experiments import SHARED_BACKGROUND
+    from ..data.sequence import GroundTruth, Init, write_sequence
+    from ..data.synth import load_background, procedural_background
+    from .skeleton_body import Build, SkeletonBody, skeleton_ground_truth
+    build = Build.draw(seed)
+    G = skeleton_ground_truth(W)
+    cam = place_camera(G, distance, azimuth, elevation, width, height, fov, fps).to(dtype=torch.float64)
+    if background is None:
+        bg = load_background(SHARED_BACKGROUND, width, height) if SHARED_BACKGROUND.is_file() else \
+            procedural_background(width, height, seed=11)
+    elif isinstance(background, np.ndarray):
+        bg = background
+    else:
+        bg = load_background(background, width, height)
+    body = SkeletonBody(W, cam, build, background=bg, noise=noise, seed=seed)
+    Gt = torch.as_tensor(G)
+    uv, _ = cam.project(Gt.reshape(-1, 3))
+    gt = GroundTruth(fps, list(JOINTS15), cam.to_camera(Gt.reshape(-1, 3)).reshape(G.shape).numpy(),
+                     uv.reshape(len(G), -1, 2).numpy())
+    c = gt.joints2d[0]
+    clicks = {n: [round(float(u), 2), round(float(v), 2)] for n, (u, v) in zip(JOINTS15, c)
+              if -0.5 <= u <= width - 0.5 and -0.5 <= v <= height - 0.5}
+    report = {"source": str(bvh), "family": family, "up": world.up, "unit": world.unit, "scale_m": world.scale,
+              "body": "skeleton", "build": build.to_dict(), "fps": round(fps, 4), "start": int(start),
+              "step": int(step), "file_frames": [int(i) for i in idx], "seed": seed,
+              "camera": {"distance": distance, "azimuth_deg": azimuth, "elevation_m": elevation},
+              "bones_m": {f"{a}-{b}": round(float(np.linalg.norm(W[:, JOINTS15.index(a)] - W[:, JOINTS15.index(b)],
+                                                                 axis=-1).mean()), 4)
+                          for a, b in (("l_shoulder", "l_elbow"), ("l_elbow", "l_wrist"), ("l_hip", "l_knee"),
+                                       ("l_knee", "l_ankle"), ("l_shoulder", "r_shoulder"), ("l_hip", "r_hip"),
+                                       ("pelvis", "thorax"))}}
+
+    def frames():
+        for t in range(len(W)):
+            yield body.render(t)
+
+    with Progress(len(W), "render", enabled=progress) as bar:
+        path = write_sequence(out, frames(), cam.to(dtype=torch.float32), gt, Init(0, clicks),
+                              {"body.json": report}, progress=bar.update)
+    _noisy_clicks(Path(path) / "init.json", click_noise, seed)
+    centre = torch.as_tensor(G.reshape(-1, 3).mean(0))
+    return {"sequence": str(path), "frames": len(W), "family": family, "unit": world.unit, "up": world.up,
+            "fps": fps, "step": step, "start": start, "body": "skeleton", "build": build.to_dict(),
+            "camera_distance_m": round(float((cam.center - centre).norm()), 3)}
