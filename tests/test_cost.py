@@ -140,6 +140,40 @@ def test_motion_boundary_of_a_moving_textured_square():
     assert np.abs(np.median(fl[far], 0)).max() < 0.3
 
 
+def test_colour_edges_match_the_structure_tensor():
+    """Colour edges (Di Zenzo): on a colour ramp I_c = a_c u + b_c v every interior pixel's
+    gradient is √(λ₊/3) e of S = Σ_c g_c g_cᵀ (numpy's eigh); a grey frame gives the grey
+    gradient; an edge between two colours of equal brightness, which the grey image lacks,
+    is found, with one sign across its profile."""
+    from torchtrack.image import FeatureConfig
+    H, W = 60, 80
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    a, b = np.array([0.9, -0.6, 0.3]), np.array([0.2, 0.5, -0.5])      # channel 0 dominant
+    img = np.stack([40 + a[c] * u + b[c] * v for c in range(3)], -1)
+    col = FeatureConfig(colour_edges=True)
+    f = compute_features(np.clip(img, 0, 255).round().astype(np.uint8), config=col)
+    g = np.stack([a, b], 1) / 255                                        # (3, 2) per-channel gradients
+    lam, vec = np.linalg.eigh(g.T @ g)
+    e = vec[:, 1] * np.sign(vec[:, 1] @ g[np.argmax((g * g).sum(1))])
+    want = np.sqrt(lam[1] / 3) * e
+    got = np.stack([f.gx.numpy(), f.gy.numpy()], -1)[15:-15, 15:-15]
+    assert np.abs(got - want).max() < 0.1 * np.linalg.norm(want)         # the uint8 rounding of the ramp
+    assert np.abs(np.median(got.reshape(-1, 2), 0) - want).max() < 0.01 * np.linalg.norm(want)
+    rng = np.random.default_rng(0)
+    grey = (rng.random((H, W)) * 255).astype(np.uint8)
+    fc = compute_features(np.repeat(grey[..., None], 3, 2), config=col)
+    fg = compute_features(np.repeat(grey[..., None], 3, 2))                # the default: grey edges
+    assert torch.allclose(fc.gx, fg.gx, atol=1e-6) and torch.allclose(fc.gy, fg.gy, atol=1e-6)
+    iso = np.zeros((H, W, 3), np.uint8)
+    iso[:, :40] = (0, 0, 200)                  # BGR red, grey 60
+    iso[:, 40:] = (0, 118, 0)                  # green, grey 69
+    fc, fg = compute_features(iso, config=col), compute_features(iso)
+    row_c, row_g = fc.gx[30, 34:46], fg.gx[30, 34:46]
+    assert float(fc.magnitude[30].max()) > 10 * float(fg.magnitude[30].max())
+    assert bool((row_c <= 0).all() | (row_c >= 0).all())                 # one sign across the edge
+    assert float(fc.gy[30].abs().max()) < 1e-6
+
+
 def test_features_without_flow():
     img = procedural_background(160, 120, 2)
     f = compute_features(img)

@@ -211,7 +211,7 @@ def cmd_track(args) -> int:
                          iterations=args.iterations, progress=not args.quiet, velocity=args.velocity,
                          particles=args.particles, layers=args.layers, survival=args.survival,
                          diffusion=args.diffusion, samples=args.samples, css_scale=args.css_scale,
-                         flow_preset=args.flow_preset, flow_refinement=args.flow_refinement, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps, pose_sigma=args.pose_sigma, k_occ=args.k_occ, upright_sigma=args.upright_sigma, track_upright_sigma=args.track_upright_sigma,
+                         flow_preset=args.flow_preset, flow_refinement=args.flow_refinement, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps, pose_sigma=args.pose_sigma, k_occ=args.k_occ, upright_sigma=args.upright_sigma, track_upright_sigma=args.track_upright_sigma, colour_edges=args.colour_edges,
                          pf_start=args.pf_start, max_size=args.max_size)
     write_result(res, args.out)
     t = res["time_per_frame"]
@@ -365,6 +365,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "else the preset's own)")
     p.add_argument("--dynamics", type=float, default=None,
                    help="sigma (metric units) of a prior around each predicted pose (default 1; 0: none, the paper)")
+    p.add_argument("--colour-edges", action="store_true",
+                   help="edges from the colour image's gradient (Di Zenzo) instead of the grey image's (the paper)")
     p.add_argument("--jumps", type=int, default=0,
                    help="mht: the best this many hypotheses also get their limbs' depth flips as samples each frame "
                         "(kinematic jumps; 0: none, the paper)")

@@ -39,6 +39,12 @@ class FeatureConfig:
         mb_sigma: Gaussian smoothing of the motion-boundary map (pixels).
         edge_quantile: the edge strength of this quantile of the frame's pixels is the edge
             scale; candidate strengths are measured in units of it.
+        colour_edges: for a colour frame, the edge gradient (gx, gy) is the colour image's
+            (Di Zenzo's structure tensor of the three smoothed channels: magnitude √(λ₊/3), so
+            that a grey frame gives the grey gradient, along the principal eigenvector, signed
+            as the dominant channel's gradient); an edge between two colours of equal brightness
+            (dark trousers over a red saucer) has no grey gradient at all. False (the default):
+            the grey image's Sobel gradient, the paper's. The flow always runs on the grey image.
         device, dtype: of the maps.
     """
 
@@ -49,6 +55,7 @@ class FeatureConfig:
     mb_flow_scale: float = 0.3
     mb_sigma: float = 3.0
     edge_quantile: float = 0.98
+    colour_edges: bool = False
     device: str | torch.device = "cpu"
     dtype: torch.dtype = torch.float32
 
@@ -240,6 +247,32 @@ def flow_maps(image: np.ndarray, prev: np.ndarray | None = None, config: Feature
     return out
 
 
+def _colour_gradient(image: np.ndarray, cfg: FeatureConfig, kw: dict, k: int):
+    """(gx, gy) (H, W) of a BGR uint8 image: Di Zenzo's colour gradient of the Gaussian-smoothed
+    channels (``FeatureConfig.colour_edges``). S = Σ_c ∇I_c ∇I_cᵀ; its largest eigenvalue λ₊ and
+    eigenvector e give the gradient √(λ₊/3) e (for equal channels: the grey gradient), e signed
+    like the gradient of the channel with the largest magnitude, so that interpolating the map
+    across an edge's profile does not cancel."""
+    c = torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1))).to(**kw)[None] * (1 / 255)
+    c = kornia.filters.gaussian_blur2d(c, (k, k), (cfg.sigma, cfg.sigma))
+    g = kornia.filters.spatial_gradient(c, mode="sobel", normalized=True)[0]       # (3, 2, H, W)
+    gx, gy = g[:, 0], g[:, 1]
+    sxx, syy, sxy = (gx * gx).sum(0), (gy * gy).sum(0), (gx * gy).sum(0)
+    half = 0.5 * (sxx - syy)
+    root = torch.sqrt(half * half + sxy * sxy)
+    lam = 0.5 * (sxx + syy) + root                                               # λ₊ ≥ 0
+    theta = 0.5 * torch.atan2(2 * sxy, sxx - syy)                                # e = (cos θ, sin θ)
+    ex, ey = torch.cos(theta), torch.sin(theta)
+    m2 = gx * gx + gy * gy                                                       # (3, H, W)
+    first = (m2[0] >= m2[1]) & (m2[0] >= m2[2])
+    second = m2[1] >= m2[2]
+    rx = torch.where(first, gx[0], torch.where(second, gx[1], gx[2]))            # the dominant channel's
+    ry = torch.where(first, gy[0], torch.where(second, gy[1], gy[2]))
+    sgn = torch.where(ex * rx + ey * ry < 0, -1.0, 1.0).to(ex)
+    m = torch.sqrt(lam * (1 / 3)) * sgn
+    return m * ex, m * ey
+
+
 def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
                      config: FeatureConfig | None = None) -> FrameFeatures:
     """Descriptors of ``image`` (BGR or grey uint8 (H, W[, 3])), with flow from ``prev`` if given."""
@@ -251,8 +284,11 @@ def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
     g = torch.from_numpy(grey.astype(np.float32) * np.float32(1 / 255)).to(**kw)[None, None]
     k = _kernel(cfg.sigma)
     smooth = kornia.filters.gaussian_blur2d(g, (k, k), (cfg.sigma, cfg.sigma))
-    grad = kornia.filters.spatial_gradient(smooth, mode="sobel", normalized=True)[0, 0]   # (2, H, W)
-    gx, gy = grad[0], grad[1]
+    if cfg.colour_edges and image.ndim == 3 and image.shape[2] == 3:
+        gx, gy = _colour_gradient(image, cfg, kw, k)
+    else:
+        grad = kornia.filters.spatial_gradient(smooth, mode="sobel", normalized=True)[0, 0]   # (2, H, W)
+        gx, gy = grad[0], grad[1]
     mag = torch.sqrt(gx * gx + gy * gy)
     sub = mag[::4, ::4].reshape(-1)
     edge_scale = torch.kthvalue(sub, max(1, int(cfg.edge_quantile * sub.numel()))).values.clamp_min(1e-4)

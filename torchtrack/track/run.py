@@ -125,7 +125,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
                    k_occ: float | None = None, upright_sigma: float | None = None,
                    track_upright_sigma: float | None = None,
-                   pipeline: bool | None = None) -> dict:
+                   pipeline: bool | None = None, colour_edges: bool = False) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -152,6 +152,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``pipeline``: compute the next frame's descriptors in a background thread while this one is
     tracked, torch on one thread meanwhile (default: for pools of at most ``PIPELINE_NODES`` nodes
     in all, i.e. the arm's; ``settings["pipeline"]`` says which ran). The results are the same.
+    ``colour_edges``: the edge term reads the colour image's gradient (``FeatureConfig.colour_edges``,
+    Di Zenzo's) rather than the grey image's (the default, the paper's).
     ``flow_preset`` / ``flow_refinement``: the DIS optical flow (``FLOW_DEFAULTS`` per model kind
     when the preset is not given: a body ``medium`` without variational refinement, an arm
     ``ultrafast``; a preset given alone keeps its own refinement)."""
@@ -244,7 +246,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         tracker = ParticleTracker(m, cam, method, pcfg, cost, free=free, generator=gen)
     else:
         tracker = MultipleHypothesisTracker(m, cam, cfg, cost, free=free)
-    fcfg = FeatureConfig(flow_preset=flow_preset, flow_refinement=flow_refinement)
+    fcfg = FeatureConfig(flow_preset=flow_preset, flow_refinement=flow_refinement, colour_edges=bool(colour_edges))
     out = {"model": m.name, "joints": m.joint_names, "frames": [], "joints3d": [], "joints2d": [],
            "parameters": {"names": m.layout.names, "values": []}, "hypotheses": [], "time_per_frame": [],
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
@@ -252,7 +254,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "frames": [rng.start, rng.stop], "robust": cost.robust, "pose_sigma": cost.pose_sigma,
                         "k_occ": cost.k_occ, "upright_sigma": init_cfg.upright(m),
                         "track_upright_sigma": cost.upright_sigma,
-                        "flow_preset": flow_preset, "flow_refinement": flow_refinement, "dynamics": dynamics, "memory": memory, "jumps": jumps,
+                        "flow_preset": flow_preset, "flow_refinement": flow_refinement,
+                        "colour_edges": bool(colour_edges), "dynamics": dynamics, "memory": memory, "jumps": jumps,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size)}}
     if method == "css":
