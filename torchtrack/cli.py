@@ -417,7 +417,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int, help="at most this many output frames")
     p.add_argument("--background", help="background image (default ../shared/data's coffee photo, else clutter)")
     p.add_argument("--noise", type=float, default=2.5, help="sensor noise sigma, grey levels")
-    p.add_argument("--mismatch", type=float, default=1.0, help="shape mismatch scale (0: the fitted shape)")
+    p.add_argument("--mismatch", type=float, default=1.0, help="shape mismatch scale (0: the fitted shape; --body model only)")
     p.add_argument("--click-noise", type=float, default=2.0, help="uniform noise (± px) on init.json's clicks")
     p.add_argument("--units", default="auto", help="auto | m | cm | mm | inch | cmu")
     p.add_argument("--body", choices=("model", "skeleton"), default="model",

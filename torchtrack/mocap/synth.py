@@ -72,8 +72,8 @@ def synth_from_bvh(bvh, out, distance: float | str = "auto", azimuth: float = 0.
             drawn from ``seed``; its ground truth is the skeleton's joints; no retargeting, so no
             poses.json).
     """
-    from ..data.experiments import SHARED_BACKGROUND, mismatch as apply_mismatch
-    from ..data.synth import Renderer, load_background, procedural_background
+    from ..data.experiments import mismatch as apply_mismatch
+    from ..data.synth import Renderer
     motion = read_bvh(bvh)
     targets, family = skeleton_targets(motion)
     if start is None:
@@ -106,13 +106,7 @@ def synth_from_bvh(bvh, out, distance: float | str = "auto", azimuth: float = 0.
     poses = apply_mismatch(model.layout, poses, seed, mismatch) if mismatch else poses
     gtj = model.joints(poses)                                # the rendered body's joints
     cam = place_camera(gtj.numpy(), distance, azimuth, elevation, width, height, fov, fps)
-    if background is None:
-        bg = load_background(SHARED_BACKGROUND, width, height) if SHARED_BACKGROUND.is_file() else \
-            procedural_background(width, height, seed=11)
-    elif isinstance(background, np.ndarray):
-        bg = background
-    else:
-        bg = load_background(background, width, height)
+    bg = _background(background, width, height)
     r = Renderer("human", cam, background=bg, noise=noise, seed=seed)
     err = rt.error * 100
     report = {"source": str(bvh), "family": family, "up": world.up, "unit": world.unit, "scale_m": world.scale,
@@ -133,6 +127,19 @@ def synth_from_bvh(bvh, out, distance: float | str = "auto", azimuth: float = 0.
                                                                              dtype=cam.center.dtype)).norm()), 3)}
 
 
+def _background(background, width: int, height: int) -> np.ndarray:
+    """The frames' background: ``background`` (a BGR array, or a path), else ../shared/data's coffee
+    photograph when it is there, else procedural clutter."""
+    from ..data.experiments import SHARED_BACKGROUND
+    from ..data.synth import load_background, procedural_background
+    if background is None:
+        return load_background(SHARED_BACKGROUND, width, height) if SHARED_BACKGROUND.is_file() else \
+            procedural_background(width, height, seed=11)
+    if isinstance(background, np.ndarray):
+        return background
+    return load_background(background, width, height)
+
+
 def _noisy_clicks(ini_p: Path, click_noise: float, seed: int) -> None:
     """Add uniform ±click_noise px to the clicks of ``init.json`` (rewritten atomically)."""
     ini = json.loads(ini_p.read_text())
@@ -148,20 +155,12 @@ def _noisy_clicks(ini_p: Path, click_noise: float, seed: int) -> None:
 def _synth_skeleton(W, out, bvh, family, world, idx, start, step, fps, distance, azimuth, elevation,
                     background, noise, click_noise, seed, width, height, fov, progress) -> dict:
     """``synth_from_bvh`` with ``body="skeleton"``: render the clip's own skeleton (``SkeletonBody``)."""
-    from ..data.experiments import SHARED_BACKGROUND
     from ..data.sequence import GroundTruth, Init, write_sequence
-    from ..data.synth import load_background, procedural_background
     from .skeleton_body import Build, SkeletonBody, skeleton_ground_truth
     build = Build.draw(seed)
     G = skeleton_ground_truth(W)
     cam = place_camera(G, distance, azimuth, elevation, width, height, fov, fps).to(dtype=torch.float64)
-    if background is None:
-        bg = load_background(SHARED_BACKGROUND, width, height) if SHARED_BACKGROUND.is_file() else \
-            procedural_background(width, height, seed=11)
-    elif isinstance(background, np.ndarray):
-        bg = background
-    else:
-        bg = load_background(background, width, height)
+    bg = _background(background, width, height)
     body = SkeletonBody(W, cam, build, background=bg, noise=noise, seed=seed)
     Gt = torch.as_tensor(G)
     uv, _ = cam.project(Gt.reshape(-1, 3))
@@ -190,5 +189,5 @@ def _synth_skeleton(W, out, bvh, family, world, idx, start, step, fps, distance,
     _noisy_clicks(Path(path) / "init.json", click_noise, seed)
     centre = torch.as_tensor(G.reshape(-1, 3).mean(0))
     return {"sequence": str(path), "frames": len(W), "family": family, "unit": world.unit, "up": world.up,
-            "fps": fps, "step": step, "start": start, "body": "skeleton", "build": build.to_dict(),
+            "fps": round(fps, 4), "step": step, "start": start, "body": "skeleton", "build": build.to_dict(),
             "camera_distance_m": round(float((cam.center - centre).norm()), 3)}
