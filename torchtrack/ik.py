@@ -16,7 +16,7 @@ import torch
 from .camera import Camera
 from .errors import InputError
 from .model import BodyModel
-from .model.kinematics import TILT
+from .model.kinematics import ROOT_ROTATION, TILT
 from .optim import LeastSquares, OptimOptions, OptimResult, minimize
 
 
@@ -213,7 +213,7 @@ def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prio
     v = valid[bad].repeat(restarts, 1)
     w = wv[bad].repeat(restarts, 1, 1)
     x0 = res.x[bad].repeat(restarts, 1)                                    # restart-major
-    rot = torch.tensor([p in ("root_yaw", "root_pitch", "root_roll") for p in L.names])
+    rot = torch.tensor([p in ROOT_ROTATION for p in L.names])
     tr = torch.tensor([p in ("root_tx", "root_ty", "root_tz") for p in L.names])
     fm = free_mask(model, free)
     jm = ((L.mask("joint") | rot) & fm).to(x0) + TRANSLATION_HOP * (tr & fm).to(x0)

@@ -26,6 +26,7 @@ from .superquadric import SHAPE_PARAMS
 MODELS_DIR = Path(os.environ.get("TORCHTRACK_MODELS", Path(__file__).resolve().parents[2] / "models"))
 BUILTIN_MODELS = ("human", "arm", "arm_left")
 TILT = ("root_pitch", "root_roll")   # the root angles that tilt a body away from upright
+ROOT_ROTATION = ("root_yaw", *TILT)  # the root's rotation (yaw about the world vertical, then the tilt)
 
 # Physical ranges (hard bounds) of the superquadric parameters and their metric scales.
 SHAPE_BOUNDS = {"a1": (0.005, 0.6), "a2": (0.005, 0.6), "a3": (0.01, 0.8), "eps1": (0.1, 1.9),

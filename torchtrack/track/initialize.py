@@ -25,6 +25,7 @@ from ..cost import CostConfig, Objective
 from ..errors import InputError
 from ..ik import TRUNK, _joint_index, _targets, fit_joints_2d, fit_joints_3d, initial_root_2d
 from ..model import BodyModel
+from ..model.kinematics import ROOT_ROTATION
 from ..optim import BodyProblem, LeastSquares, OptimOptions, minimize
 from .hypotheses import prune, uncertain_directions
 from .jumps import depth_flips
@@ -98,7 +99,6 @@ def click_targets(model, init, camera):
     return names, t.unsqueeze(0)
 
 
-ROOT_ROTATION = ("root_yaw", "root_pitch", "root_roll")
 
 
 def face_camera(model, camera, x: torch.Tensor) -> torch.Tensor:
