@@ -170,8 +170,7 @@ class Renderer:
         gt = self.ground_truth(poses)
         c = gt.joints2d[0] + self.rng.normal(0, init_noise_px, gt.joints2d[0].shape) * (init_noise_px > 0)
         W, H = self.camera.width, self.camera.height
-        clicks = {n: [round(float(u), 2), round(float(v), 2)] for n, (u, v) in zip(gt.joints, c)
-                  if -0.5 <= u <= W - 0.5 and -0.5 <= v <= H - 0.5}
+        clicks = in_image_clicks(gt.joints, c, W, H)
         def frames():
             for p in poses:
                 img = self.render(p).image
@@ -183,6 +182,13 @@ class Renderer:
                              "labels": labels, "poses": poses.double().numpy().round(6).tolist()}}
         ex.update(extra or {})
         return write_sequence(out, frames(), self.camera, gt, Init(0, clicks), ex, progress)
+
+
+def in_image_clicks(names, uv, width: int, height: int) -> dict:
+    """init.json's clicks: name → [u, v] (rounded to 0.01 px) for the points uv (J, 2) that lie
+    inside a width × height image."""
+    return {n: [round(float(u), 2), round(float(v), 2)] for n, (u, v) in zip(names, uv)
+            if -0.5 <= u <= width - 0.5 and -0.5 <= v <= height - 0.5}
 
 
 def demo_poses(layout) -> tuple[list[str], torch.Tensor]:

@@ -139,7 +139,6 @@ class _Surface:
         R = len(cs)
         self.tube(cs, np.tile(a, (R, 1)), np.tile(b, (R, 1)), rs, rs, colour, ss, kind,
                   p0 - d * r0, p1 + d * r1)
-        return a
 
     def arrays(self):
         v = np.concatenate(self.v)
@@ -176,12 +175,12 @@ class SkeletonBody:
 
     # ---------------------------------------------------------------- geometry
 
-    def _frame_axes(self, P):
-        """The body's left, up and forward unit vectors at one frame (from the hips and shoulders)."""
-        left = _unit(P[J["l_hip"]] - P[J["r_hip"]] + P[J["l_shoulder"]] - P[J["r_shoulder"]])
+    @staticmethod
+    def _forward(P):
+        """The body's forward unit vector at one frame (left × up, from the hips and shoulders)."""
         up = _unit(P[J["thorax"]] - P[J["pelvis"]])
-        left = _perp(left, up)
-        return left, up, np.cross(left, up)
+        left = _perp(P[J["l_hip"]] - P[J["r_hip"]] + P[J["l_shoulder"]] - P[J["r_shoulder"]], up)
+        return np.cross(left, up)
 
     def _carry(self, key, ref, d):
         """The ring orientation of part ``key``: last frame's made perpendicular to the new axis d
@@ -196,7 +195,7 @@ class SkeletonBody:
         bd = self.build
         g, lo = bd.girth, bd.girth * bd.loose
         S = _Surface()
-        left, up, fwd = self._frame_axes(P)
+        fwd = self._forward(P)
 
         def cap(key, p0, p1, r0, r1, col, kind, ref=fwd):
             d = _unit(p1 - p0)
@@ -235,7 +234,7 @@ class SkeletonBody:
         halfw = np.array([hw + 0.050, hw + 0.070, hw + 0.045, 0.80 * hw + 0.20 * sw + 0.03, sw * 0.95,
                           sw * 0.98, sw * 0.85, 0.06]) * lo
         halfd = np.array([0.075, 0.100, 0.095, 0.090, 0.105, 0.100, 0.085, 0.05]) * lo
-        w = np.clip((ts - 0.0) / 0.9, 0, 1)[:, None]
+        w = np.clip(ts / 0.9, 0, 1)[:, None]                   # hip line → shoulder line
         lines = _unit((1 - w) * _unit(hipl) + w * _unit(shl))
         centres = pel[None] + ts[:, None] * axis[None]
         s_ax = _unit(axis)

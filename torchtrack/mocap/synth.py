@@ -140,13 +140,17 @@ def _background(background, width: int, height: int) -> np.ndarray:
     return load_background(background, width, height)
 
 
+def _add_click_noise(clicks: dict, click_noise: float, seed: int) -> dict:
+    """The clicks (name → [u, v]) with uniform ±click_noise px added to each coordinate."""
+    g = np.random.default_rng(seed + 1)
+    return {k: [round(v[0] + float(g.uniform(-click_noise, click_noise)), 2),
+                round(v[1] + float(g.uniform(-click_noise, click_noise)), 2)] for k, v in clicks.items()}
+
+
 def _noisy_clicks(ini_p: Path, click_noise: float, seed: int) -> None:
     """Add uniform ±click_noise px to the clicks of ``init.json`` (rewritten atomically)."""
     ini = json.loads(ini_p.read_text())
-    g = np.random.default_rng(seed + 1)
-    ini["joints2d"] = {k: [round(v[0] + float(g.uniform(-click_noise, click_noise)), 2),
-                           round(v[1] + float(g.uniform(-click_noise, click_noise)), 2)]
-                       for k, v in ini["joints2d"].items()}
+    ini["joints2d"] = _add_click_noise(ini["joints2d"], click_noise, seed)
     tmp = ini_p.with_name("init.json.part")
     tmp.write_text(json.dumps(ini, indent=1) + "\n")
     tmp.replace(ini_p)
@@ -156,6 +160,7 @@ def _synth_skeleton(W, out, bvh, family, world, idx, start, step, fps, distance,
                     background, noise, click_noise, seed, width, height, fov, progress) -> dict:
     """``synth_from_bvh`` with ``body="skeleton"``: render the clip's own skeleton (``SkeletonBody``)."""
     from ..data.sequence import GroundTruth, Init, write_sequence
+    from ..data.synth import in_image_clicks
     from .skeleton_body import Build, SkeletonBody, skeleton_ground_truth
     build = Build.draw(seed)
     G = skeleton_ground_truth(W)
@@ -166,9 +171,7 @@ def _synth_skeleton(W, out, bvh, family, world, idx, start, step, fps, distance,
     uv, _ = cam.project(Gt.reshape(-1, 3))
     gt = GroundTruth(fps, list(JOINTS15), cam.to_camera(Gt.reshape(-1, 3)).reshape(G.shape).numpy(),
                      uv.reshape(len(G), -1, 2).numpy())
-    c = gt.joints2d[0]
-    clicks = {n: [round(float(u), 2), round(float(v), 2)] for n, (u, v) in zip(JOINTS15, c)
-              if -0.5 <= u <= width - 0.5 and -0.5 <= v <= height - 0.5}
+    clicks = _add_click_noise(in_image_clicks(JOINTS15, gt.joints2d[0], width, height), click_noise, seed)
     report = {"source": str(bvh), "family": family, "up": world.up, "unit": world.unit, "scale_m": world.scale,
               "body": "skeleton", "build": build.to_dict(), "fps": round(fps, 4), "start": int(start),
               "step": int(step), "file_frames": [int(i) for i in idx], "seed": seed,
@@ -186,7 +189,6 @@ def _synth_skeleton(W, out, bvh, family, world, idx, start, step, fps, distance,
     with Progress(len(W), "render", enabled=progress) as bar:
         path = write_sequence(out, frames(), cam.to(dtype=torch.float32), gt, Init(0, clicks),
                               {"body.json": report}, progress=bar.update)
-    _noisy_clicks(Path(path) / "init.json", click_noise, seed)
     centre = torch.as_tensor(G.reshape(-1, 3).mean(0))
     return {"sequence": str(path), "frames": len(W), "family": family, "unit": world.unit, "up": world.up,
             "fps": round(fps, 4), "step": step, "start": start, "body": "skeleton", "build": build.to_dict(),
