@@ -3,7 +3,7 @@
 errors as JSON: how session 5 judged tracking changes (README, "Tracking").
 
     python scripts/track_set.py --out DIR [--set ten|heldout|arms|bodies|mocap_arms|far|foreign|foreign_own|all] [--frames 40]
-                                [--jitter N [--jitter-px 0.001]]
+                                [--jitter N [--jitter-px 0.001]] [--true-proportions]
                                 [--set-kw velocity=1.0 --set-kw flow_preset='"medium"' ...]
 
 Makes (once, under DIR/seq) the sequences of the chosen set with `torchtrack synth` (clips from
@@ -127,6 +127,9 @@ def main():
                          "offset of --jitter-px: the set means' spread under changes that should not "
                          "matter (session 8: a few px and ~15 mm)")
     ap.add_argument("--jitter-px", type=float, default=1e-3)
+    ap.add_argument("--true-proportions", action="store_true",
+                    help="an oracle: track with the proportions fitted to each sequence's ground-truth joints "
+                         "(torchtrack.ik.fit_proportions) held, instead of fitting them to the clicks")
     args = ap.parse_args()
     from torchtrack.data.sequence import load_gt
     from torchtrack.eval.metrics import evaluate
@@ -150,6 +153,12 @@ def main():
             motion = {s: np.ptp(p3[:, j.index(f"{s}_wrist")] - p3[:, j.index(f"{s}_shoulder")], 0).sum() for s in "lr"}
             model = "arm" if motion["r"] >= motion["l"] else "arm_left"
         gt = load_gt(seq / "gt.json")
+        if args.true_proportions:
+            from torchtrack import BodyModel
+            from torchtrack.ik import fit_proportions
+            mo = BodyModel(model)
+            jn = [n for n in mo.joint_names if n in gt.joints]
+            kw["proportions"] = fit_proportions(mo, np.asarray(gt.joints3d)[:, [gt.joints.index(n) for n in jn]], jn)
         res = track_sequence(seq, model=model, progress=False, **kw)
         ev = evaluate(res, gt)
         t = res["time_per_frame"]
@@ -171,7 +180,9 @@ def main():
             (Path(args.out) / "result").mkdir(parents=True, exist_ok=True)
             write_result(res, Path(args.out) / "result" / f"{name.replace(':', '_')}.json")
         print(f"{name:12s} {ev['mpjpe_mm']:7.1f} mm {ev['error_2d_px']:6.2f} px", file=sys.stderr, flush=True)
-    summary = {"set": args.set, "settings": {k: repr(v) for k, v in kw.items()}, "sequences": rows}
+    kw.pop("proportions", None)
+    summary = {"set": args.set, "settings": {k: repr(v) for k, v in kw.items()}, "sequences": rows,
+               "true_proportions": args.true_proportions}
     is_arm = {n: n.startswith("arm") or n.endswith(":arm") for n in rows}
     for kind, names in (("body", [n for n in rows if not is_arm[n]]), ("arm", [n for n in rows if is_arm[n]])):
         if names:

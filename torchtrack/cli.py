@@ -203,6 +203,18 @@ def cmd_cost_slice(args) -> int:
     return 0
 
 
+def _proportions(path):
+    """The ``--proportions`` file's object (name → value), or None without the option."""
+    if path is None:
+        return None
+    d = read_json(path, "proportions")
+    if isinstance(d, dict) and isinstance(d.get("proportions"), dict):
+        d = d["proportions"]
+    if not isinstance(d, dict):
+        raise InputError(f"must hold an object of proportion name → value, got {type(d).__name__}", path)
+    return d
+
+
 def cmd_track(args) -> int:
     from .track.run import track_sequence, write_result
     res = track_sequence(args.seq, model=args.model, method=args.method, hypotheses=args.hypotheses,
@@ -212,6 +224,7 @@ def cmd_track(args) -> int:
                          particles=args.particles, layers=args.layers, survival=args.survival,
                          diffusion=args.diffusion, samples=args.samples, css_scale=args.css_scale,
                          flow_preset=args.flow_preset, flow_refinement=args.flow_refinement, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps, pose_sigma=args.pose_sigma, k_occ=args.k_occ, upright_sigma=args.upright_sigma, track_upright_sigma=args.track_upright_sigma, colour_edges=args.colour_edges,
+                         proportions=_proportions(args.proportions), proportions_source=args.proportions,
                          pf_start=args.pf_start, max_size=args.max_size)
     write_result(res, args.out)
     t = res["time_per_frame"]
@@ -378,6 +391,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--upright-sigma", type=float, default=None,
                    help="sigma (radians) of a body initialisation's pull of the root's pitch and roll to upright "
                         "(default 0.5; 5 before session 11: hardly any)")
+    p.add_argument("--proportions", default=None, metavar="FILE",
+                   help="JSON object of the subject's known proportions (x_i names of the model -> value, metres "
+                        "for lengths; any subset; or such an object under \"proportions\"), held instead of "
+                        "fitted to the clicks")
     p.add_argument("--track-upright-sigma", type=float, default=None,
                    help="sigma (radians) of the same pull in the tracking cost (default 0: none)")
     p.add_argument("--pose-sigma", type=float, default=None,

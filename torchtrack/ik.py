@@ -234,6 +234,26 @@ def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prio
 TRUNK = ("pelvis", "thorax", "head", "l_shoulder", "r_shoulder", "l_hip", "r_hip")
 
 
+def fit_proportions(model: BodyModel, joints: torch.Tensor, joint_names: Sequence[str] | None = None,
+                    frames: int = 6) -> dict:
+    """The proportions x_i (name → value; left and right mirrored) of ``model`` that best fit 3D
+    joint positions ``joints`` (T, J, 3) metres (any rigid frame with y down, e.g. camera
+    coordinates; ``joint_names``: the J names, default the model's), from up to ``frames`` frames
+    spread over T: one staged 3D IK fit (``fit_joints_3d``, x_a per frame and x_i free), the
+    median of the frames' x_i. Proportions no joint depends on (a hand's or a foot's length)
+    keep their defaults. For an oracle (ground truth → ``BodyModel.set_proportions``) or a
+    subject measured once."""
+    J = torch.as_tensor(joints, dtype=model.dtype, device=model.device)
+    if J.ndim == 2:
+        J = J.unsqueeze(0)
+    pick = torch.linspace(0, J.shape[0] - 1, min(frames, J.shape[0])).round().long().unique()
+    r = fit_joints_3d(model, J[pick], joint_names, free=("x_a", "x_i"), mirror=True)
+    L = model.layout
+    xi = L.mask("x_i")
+    v = r.x[:, xi].median(0).values
+    return {n: float(a) for n, a in zip([n for n, k in zip(L.names, xi) if k], v)}
+
+
 def initial_root_2d(model: BodyModel, camera: Camera, target: torch.Tensor, valid: torch.Tensor, idx) -> torch.Tensor:
     """A start for a 2D fit: the default pose placed so that its trunk's image size and position
     match the targets' (depth from the ratio of the model's to the clicks' trunk extent)."""

@@ -18,9 +18,11 @@ Jacobians compose from these analytically, per part, in batched tensors.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import pytorch_kinematics as pk
+
 import torch
 
 from ..fused import fused
@@ -384,6 +386,34 @@ class BodyModel:
     def is_arm(self) -> bool:
         """A limb on its own (no hips): its clicks pin down neither the trunk nor the proportions."""
         return not any(n.endswith("hip_flex") for n in self.layout.names)
+
+    def set_proportions(self, values: dict, source=None) -> None:
+        """Make ``values`` (x_i layout name → value, any subset; metres for lengths) this model's
+        default proportions: the rest vector ``layout.vector()`` starts from and the initialisation's
+        prior pulls to (``InitConfig.hold_proportions`` holds them). For a subject whose bone lengths
+        are known (measured, or fitted by ``torchtrack.ik.fit_proportions``). A name that is not
+        one of the model's x_i, a value that is not a finite number or one outside the parameter's
+        bounds raise ``InputError`` naming ``source`` (a file, if any) and the field."""
+        from ..errors import InputError
+        L = self.layout
+        xi = L.mask("x_i")
+        names = [n for n, k in zip(L.names, xi) if k]
+        if not isinstance(values, dict):
+            raise InputError(f"proportions must be an object of name → value, got {type(values).__name__}", source)
+        new = L.default.clone()
+        for n, v in values.items():
+            if n not in names:
+                raise InputError(f"'{n}' is not one of the {self.name} model's proportions ({', '.join(names)})",
+                                 source, f"proportions.{n}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise InputError(f"must be a finite number, got {v!r}", source, f"proportions.{n}")
+            i = L.index(n)
+            lo, hi = float(L.lower[i]), float(L.upper[i])
+            if not lo <= v <= hi:
+                raise InputError(f"{v} is outside the parameter's bounds [{lo:.4g}, {hi:.4g}]", source,
+                                 f"proportions.{n}")
+            new[i] = float(v)
+        L.default = new
 
     def _check(self, x: torch.Tensor) -> torch.Tensor:
         if x.ndim == 1:

@@ -58,6 +58,9 @@ class InitConfig:
     # stage 1's pull of the root's pitch and roll to upright (σ, rad; ``torchtrack.ik.rest_prior``);
     # None: ``BODY_UPRIGHT_SIGMA``; a body's only (an arm's torso is held upright)
     upright_sigma: float | None = None
+    # hold the proportions x_i at the model's defaults throughout (known proportions: set them with
+    # ``BodyModel.set_proportions``); False: stages 1 and 3 fit them
+    hold_proportions: bool = False
 
     def priors(self, model) -> tuple[float, float]:
         """(pose_prior, proportion_prior) for ``model``."""
@@ -210,6 +213,8 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
     cam = camera.to(dtype=model.dtype, device=model.device)
     pose = L.mask("x_a")                    # the pose columns the initialisation fits
     lengths = L.mask("x_i")                 # and the proportions
+    if cfg.hold_proportions:                # known: held at the model's defaults
+        lengths = torch.zeros_like(lengths)
     tops = None                             # the stage-1 fits whose depth flips are tried (default: the best)
     if model.is_arm:
         # an arm's three clicks say nothing of the torso it hangs from: left free, its orientation
@@ -238,7 +243,7 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
     else:
         # stage 1: pose and proportions from the clicks, from four headings (all kept: the clicks
         # rarely tell them apart, the image will)
-        s1x = fit_joints_2d(model, cam, target, names, free=("x_a", "x_i"), mirror=True, all_starts=True,
+        s1x = fit_joints_2d(model, cam, target, names, free=pose | lengths, mirror=True, all_starts=True,
                             pose_prior=pose_prior, proportion_prior=proportion_prior,
                             upright_sigma=cfg.upright(model)).x
     r1 = (cam.project(model.joints(s1x)[:, idx])[0] - target).norm(dim=-1).mean(1)

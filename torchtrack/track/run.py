@@ -125,7 +125,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
                    k_occ: float | None = None, upright_sigma: float | None = None,
                    track_upright_sigma: float | None = None,
-                   pipeline: bool | None = None, colour_edges: bool = False) -> dict:
+                   pipeline: bool | None = None, colour_edges: bool = False,
+                   proportions: dict | None = None, proportions_source=None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -154,6 +155,10 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     in all, i.e. the arm's; ``settings["pipeline"]`` says which ran). The results are the same.
     ``colour_edges``: the edge term reads the colour image's gradient (``FeatureConfig.colour_edges``,
     Di Zenzo's) rather than the grey image's (the default, the paper's).
+    ``proportions``: the subject's known proportions (x_i name → value, any subset; e.g. from
+    ``torchtrack.ik.fit_proportions``), made the model's defaults (``BodyModel.set_proportions``;
+    ``proportions_source`` is the file named in its errors) and held through the initialisation
+    (``InitConfig.hold_proportions``) and the tracking; None: fitted to the clicks (§5).
     ``flow_preset`` / ``flow_refinement``: the DIS optical flow (``FLOW_DEFAULTS`` per model kind
     when the preset is not given: a body ``medium`` without variational refinement, an arm
     ``ultrafast``; a preset given alone keeps its own refinement)."""
@@ -195,6 +200,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         ini.joints2d = {k: cam_full.resample_pixels(uv, *size) for k, uv in ini.joints2d.items()}
     name = choose_model(model, ini)
     m = BodyModel(name)
+    if proportions is not None:
+        m.set_proportions(proportions, proportions_source)
     kind = "arm" if name.startswith("arm") else "human"     # the paper's k, ns, pf, the flow, the free columns
     if kind == "arm":                              # an arm uses its own clicks; the others must be body joints
         check_joint_names(ini, list(JOINTS15), init_path)
@@ -224,7 +231,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         cost = replace(cost, upright_sigma=track_upright_sigma)
     # the initialisation's cost: an arm's takes the tracking k, a body's keeps the defaults (k = 0.1)
     init_cost = CostConfig(k_occ=cost.k_occ) if kind == "arm" else None
-    init_cfg = InitConfig(upright_sigma=upright_sigma)
+    init_cfg = InitConfig(upright_sigma=upright_sigma, hold_proportions=proportions is not None)
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
                     dynamics=dynamics, memory=memory, jumps=jumps)
@@ -257,7 +264,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "flow_preset": flow_preset, "flow_refinement": flow_refinement,
                         "colour_edges": bool(colour_edges), "dynamics": dynamics, "memory": memory, "jumps": jumps,
                         "world_rotation": world_q.double().tolist(),
-                        "max_size": max_size, "work_size": list(size)}}
+                        "max_size": max_size, "work_size": list(size),
+                        "proportions": None if proportions is None else dict(proportions)}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
     if particle:
@@ -291,7 +299,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     ti = time.perf_counter()
                     # one initialisation for every method: the paper's pool size (or more), cut to k
                     k_init = max(cfg.hypotheses, d["hypotheses"])
-                    key = (name, k_init, rng.start, None if init_cost is None else init_cost.k_occ, init_cfg.upright(m))
+                    key = (name, k_init, rng.start, None if init_cost is None else init_cost.k_occ, init_cfg.upright(m),
+                           None if proportions is None else tuple(sorted(proportions.items())))
                     if init_cache is not None and key in init_cache:
                         pool, info = init_cache[key]
                         pool = pool.clone()
