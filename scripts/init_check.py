@@ -2,6 +2,7 @@
 """How far in 3D is the initialisation from the truth? Prints one JSON object.
 
     python scripts/init_check.py --out DIR [--pose-prior 0.3] [--proportion-prior 0.2] [--upright-sigma 0.5]
+                                  [--true-proportions]
                                   [--set ten|heldout|far|...] [--frames 40]
 
 Makes (once, under DIR/seq, as ``scripts/track_set.py`` does) the body sequences of
@@ -32,6 +33,9 @@ def main():
                     help="InitConfig.upright_sigma (rad; default: InitConfig's, 0.5 for a body since session 11)")
     ap.add_argument("--set", default=None, help="a track_set set (default: the bodies of ten and heldout)")
     ap.add_argument("--frames", type=int, default=40, help="frames of the sequences it makes")
+    ap.add_argument("--true-proportions", action="store_true",
+                    help="an oracle: hold the proportions fitted to the ground-truth joints of the sequence "
+                         "(torchtrack.ik.fit_proportions) instead of fitting them to the clicks")
     args = ap.parse_args()
     from torchtrack import BodyModel
     from torchtrack.data.sequence import Sequence, load_init
@@ -47,7 +51,16 @@ def main():
         m = BodyModel("human")
         ini = load_init(path / "init.json", m.joint_names, cam)
         gt = seq.gt()
-        pool, _ = initialize_from_clicks(m, cam, compute_features(seq.frame(0)), ini, k=7, config=cfg)
+        if args.true_proportions:
+            from dataclasses import replace
+
+            from torchtrack.ik import fit_proportions
+            jn = [n for n in m.joint_names if n in gt.joints]
+            m.set_proportions(fit_proportions(m, np.asarray(gt.joints3d)[:, [gt.joints.index(n) for n in jn]], jn))
+            pool, _ = initialize_from_clicks(m, cam, compute_features(seq.frame(0)), ini, k=7,
+                                             config=replace(cfg, hold_proportions=True))
+        else:
+            pool, _ = initialize_from_clicks(m, cam, compute_features(seq.frame(0)), ini, k=7, config=cfg)
         e3 = pool_mpjpe(m, cam, pool, gt, 0)
         uv, _ = cam.project(m.joints(pool[:1]))
         e2 = np.linalg.norm(uv[0].double().numpy() - gt.joints2d[0][[gt.joints.index(n) for n in m.joint_names]],
@@ -58,7 +71,7 @@ def main():
               file=sys.stderr, flush=True)
     mean = {k: round(float(np.mean([r[k] for r in rows.values()])), 2) for k in next(iter(rows.values()))}
     print(json.dumps({"pose_prior": args.pose_prior, "proportion_prior": args.proportion_prior,
-                      "upright_sigma": args.upright_sigma,
+                      "upright_sigma": args.upright_sigma, "true_proportions": args.true_proportions,
                       "sequences": rows, "mean": mean}))
 
 
