@@ -117,3 +117,26 @@ def test_known_proportions_are_held_and_recorded(tmp_path, capsys):
         err = capsys.readouterr().err
         assert match in err and "bad.json" in err and "Traceback" not in err, err
         assert not out.exists()
+
+
+def test_arm_holds_known_proportions_with_body_clicks(tmp_path):
+    """An arm initialised with the body's other joints clicked (whose torso candidate carries the
+    body fit's bone lengths) still holds the given proportions."""
+    from torchtrack.data.sequence import Init, Sequence, load_init
+    from torchtrack.image import compute_features
+    from torchtrack.track.initialize import InitConfig, initialize_from_clicks
+    seq_path, _ = _proportioned_sequence(tmp_path / "seq")
+    seq = Sequence(seq_path)
+    arm, body = BodyModel("arm"), BodyModel("human")
+    given = {"r_upper_arm_length": 0.27, "r_forearm_length": 0.24}
+    arm.set_proportions(given)
+    ini = load_init(seq_path / "init.json", body.joint_names, seq.camera)
+    own = {k: v for k, v in ini.joints2d.items() if k in arm.joint_names}
+    others = {k: v for k, v in ini.joints2d.items() if k not in arm.joint_names}
+    pool, _ = initialize_from_clicks(arm, seq.camera, compute_features(seq.frame(0)), Init(0, own), k=3,
+                                     body_clicks=others, config=InitConfig(hold_proportions=True))
+    L = arm.layout
+    xi = L.mask("x_i")
+    assert torch.equal(pool[:, xi], L.default[xi].to(pool).expand(len(pool), -1))
+    for n, v in given.items():
+        assert float(pool[0, L.index(n)]) == pytest.approx(v)

@@ -22,9 +22,9 @@ import math
 from dataclasses import dataclass, field
 
 import pytorch_kinematics as pk
-
 import torch
 
+from ..errors import InputError
 from ..fused import fused
 from .kinematics import ParameterLayout, build_layout, load_shape_file, resolve_model
 from .superquadric import SHAPE_PARAMS, grid_faces, omega_grid, shape_jacobian, surface
@@ -394,7 +394,6 @@ class BodyModel:
         are known (measured, or fitted by ``torchtrack.ik.fit_proportions``). A name that is not
         one of the model's x_i, a value that is not a finite number or one outside the parameter's
         bounds raise ``InputError`` naming ``source`` (a file, if any) and the field."""
-        from ..errors import InputError
         L = self.layout
         xi = L.mask("x_i")
         names = [n for n, k in zip(L.names, xi) if k]

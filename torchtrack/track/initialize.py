@@ -232,6 +232,9 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
             # the ray it lies the arm's clicks cannot say (left free, the fit slides it towards the
             # camera, where the arm can point at the camera and keep its angles near rest)
             xb = on_click_ray(model, cam, arm_from_body(model, cam, clicks), target[0, sh])
+            if cfg.hold_proportions:        # the given proportions, not the body fit's bone lengths
+                xi = L.mask("x_i").to(xb.device)
+                xb[:, xi] = L.default.to(xb)[xi]
             pose = L.mask("joint")
             starts = [(face_camera(model, cam, xb), pose | lengths), (xb, pose)]
         else:                                # from the depth at which the arm's bones have their image lengths
