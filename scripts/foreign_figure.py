@@ -3,7 +3,7 @@
 
     python scripts/foreign_figure.py DIR OUT.jpg [--clips punch_fb,walk_07_03_fb,...] [--frames 0,20,39]
 
-DIR is a ``scripts/track_set.py --set foreign --keep`` output folder (DIR/seq/NAME, DIR/result/NAME.json).
+DIR is a ``scripts/track_set.py --set foreign|foreign_high --keep`` output folder (DIR/seq/NAME, DIR/result/NAME.json).
 Each row is one clip; each tile a frame with the tracked model drawn over it, the ground-truth
 joints in green and the tracked joints in red, cropped around the body.
 """
@@ -56,7 +56,8 @@ def main():
             pad = cv2.copyMakeBorder(o, s, s, s, s, cv2.BORDER_CONSTANT, value=(0, 0, 0))
             crop = pad[y0 + s:y0 + 2 * s, x0 + s:x0 + 2 * s]
             tile = cv2.resize(crop, (args.size, args.size), interpolation=cv2.INTER_AREA)
-            tiles.append(label(tile, f"{name[:-3]} t={res['frames'][t]}"))
+            short = name.removesuffix("_fbh").removesuffix("_fb")
+            tiles.append(label(tile, f"{short} t={res['frames'][t]}"))
         rows.append(np.concatenate(tiles, 1))
     cv2.imwrite(args.out, np.concatenate(rows, 0))
     print(json.dumps({"out": args.out, "clips": args.clips.split(",")}))

@@ -36,11 +36,14 @@ if [ -d "$ntu" ]; then
   python scripts/overlay_frames.py "$tmp/body.mp4" scripts/figures/ntu_body.jpg --frames 0,34,68,102 --crop 860,220,1240,760 --scale 0.6 --cols 4
   rm -rf "$tmp"
 fi
-# bodies that are not the tracker's (synth --body skeleton), tracked (slow: about 15 min on 2 cores)
+# bodies that are not the tracker's (synth --body skeleton), tracked from a level and a high camera
+# (slow: about 15 min each on 2 cores)
 if [ -d ../shared/data/mocap ]; then
   mkdir -p out/foreign
   python scripts/track_set.py --out out/foreign --set foreign --keep > out/foreign/summary.json
   python scripts/foreign_figure.py out/foreign scripts/figures/foreign_body.jpg
+  python scripts/track_set.py --out out/foreign --set foreign_high --keep > out/foreign/summary_high.json
+  python scripts/foreign_figure.py out/foreign scripts/figures/foreign_high.jpg --clips punch_fbh,kick_fbh,wave_fair_fbh,walk_07_03_fbh
 fi
 # the comparison on four motion-capture sequences (issue 6; slow: about 45 min on 2 cores)
 if [ -d ../shared/data/mocap ]; then

@@ -2,7 +2,7 @@
 """Track a set of sequences made from the motion-capture clips and print per-sequence and mean
 errors as JSON: how session 5 judged tracking changes (README, "Tracking").
 
-    python scripts/track_set.py --out DIR [--set ten|heldout|arms|bodies|mocap_arms|far|foreign|foreign_own|all] [--frames 40]
+    python scripts/track_set.py --out DIR [--set ten|heldout|arms|bodies|mocap_arms|far|foreign|foreign_high|foreign_own|all] [--frames 40]
                                 [--jitter N [--jitter-px 0.001]] [--true-proportions]
                                 [--set-kw velocity=1.0 --set-kw flow_preset='"medium"' ...]
 
@@ -58,6 +58,11 @@ SYNTH.update({f"{n}_far": (SYNTH[n][0], SYNTH[n][1], SYNTH[n][2] + ["--distance"
 FOREIGN = ("walk_07_03", "jump_13_32", "wave_fair", "punch", "raise", "bow", "kick", "jjacks")
 SYNTH.update({f"{n}_fb": (SYNTH[n][0], SYNTH[n][1], SYNTH[n][2] + ["--body", "skeleton", "--seed", str(k)])
               for k, n in enumerate(FOREIGN)})
+# the same foreign bodies seen from a camera 1.5 m above the motion's centre instead of 0.3 (looking
+# down on them; session 13)
+SYNTH.update({f"{n}_fbh": (SYNTH[n][0], SYNTH[n][1], SYNTH[n][2] + ["--body", "skeleton", "--seed", str(k),
+                                                                     "--elevation", "1.5"])
+              for k, n in enumerate(FOREIGN)})
 EXPERIMENTS = {"body6": ("body", 0), "arm6": ("arm", 0), "arm_s1": ("arm", 1), "arm_s2": ("arm", 2), "arm_s3": ("arm", 3),
                "body_s1": ("body", 1), "body_s2": ("body", 2), "body_s3": ("body", 3)}
 SETS = {"ten": ["walk_07_03", "dance_05_15", "jump_13_32", "wave_fair", "body6", "arm6", "punch", "raise", "bow", "fjump"],
@@ -70,6 +75,7 @@ SETS["mocap_arms"] = [f"{n}:arm" for n in ("bwave", "punch", "raise", "wave_fair
                                            "fjump", "walk_07_03")]
 SETS["far"] = [f"{n}_far" for n in FAR]
 SETS["foreign"] = [f"{n}_fb" for n in FOREIGN]
+SETS["foreign_high"] = [f"{n}_fbh" for n in FOREIGN]
 SETS["foreign_own"] = list(FOREIGN)                 # the same clips with the tracker's own body
 SETS["all"] = list(dict.fromkeys(SETS["ten"] + SETS["heldout"] + SETS["arms"]))
 
