@@ -140,3 +140,43 @@ def test_arm_holds_known_proportions_with_body_clicks(tmp_path):
     assert torch.equal(pool[:, xi], L.default[xi].to(pool).expand(len(pool), -1))
     for n, v in given.items():
         assert float(pool[0, L.index(n)]) == pytest.approx(v)
+
+
+def test_proportions_cli_from_gt(tmp_path, capsys):
+    """``torchtrack proportions --gt``: from a rendered sequence's gt.json it recovers the rendered
+    body's proportions, as a ``--proportions`` file; bad input is one clear error."""
+    from torchtrack.cli import _proportions, main
+    seq, truth = _proportioned_sequence(tmp_path / "seq", size=(320, 240))
+    out = tmp_path / "p.json"
+    assert main(["proportions", "--gt", str(seq / "gt.json"), "--out", str(out)]) == 0
+    p = _proportions(out)
+    for n, v in truth.items():
+        assert abs(p[n] - v) < 5e-3, (n, p[n], v)
+    assert json.loads(out.read_text())["fit_error_mm"] < 2.0
+    capsys.readouterr()
+    bad = tmp_path / "gt_bad.json"
+    bad.write_text(json.dumps({"joints": ["a", "b"], "joints3d": [[[0, 0, 1], [0, 1, 1]]],
+                               "joints2d": [[[0, 0], [1, 1]]]}))
+    for argv, match in ((["--out", str(out)], "give one of --gt and --bvh"),
+                        (["--gt", str(bad), "--out", str(tmp_path / "q.json")], "at least 3 of the human model's joints"),
+                        (["--gt", str(tmp_path / "none.json"), "--out", str(tmp_path / "q.json")], "not found")):
+        assert main(["proportions", *argv]) == 2
+        err = capsys.readouterr().err
+        assert match in err and "Traceback" not in err, err
+    assert not (tmp_path / "q.json").exists()
+
+
+def test_proportions_cli_from_bvh(tmp_path, shared_data):
+    """``torchtrack proportions --bvh``: a clip's own bone lengths (the median over its frames)."""
+    from torchtrack.cli import _proportions, main
+    from torchtrack.mocap.bvh import read_bvh
+    from torchtrack.mocap.retarget import skeleton_targets, to_world
+    from torchtrack.model import JOINTS15
+    out = tmp_path / "p.json"
+    bvh = shared_data / "mocap" / "bandai_namco" / "dataset-1_kick_normal_001.bvh"
+    assert main(["proportions", "--bvh", str(bvh), "--out", str(out)]) == 0
+    W = to_world(*skeleton_targets(read_bvh(bvh))).joints
+    for a, b, n in (("l_shoulder", "l_elbow", "l_upper_arm_length"), ("l_elbow", "l_wrist", "l_forearm_length"),
+                    ("l_hip", "l_knee", "l_thigh_length"), ("l_knee", "l_ankle", "l_shin_length")):
+        bone = np.median(np.linalg.norm(W[:, JOINTS15.index(b)] - W[:, JOINTS15.index(a)], axis=-1))
+        assert abs(_proportions(out)[n] - bone) < 5e-3, (n, bone)

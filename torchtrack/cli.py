@@ -255,6 +255,53 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def cmd_proportions(args) -> int:
+    """x_i of the model fitted to a subject's 3D joints (a sequence's gt.json or a BVH clip), as a
+    ``track --proportions`` file."""
+    import numpy as np
+    import torch
+
+    from .ik import fit_joints_3d, fit_proportions
+    if (args.gt is None) == (args.bvh is None):
+        raise InputError("give one of --gt and --bvh", None, "--gt")
+    m = _model(args.model)
+    if args.frames < 1:
+        raise InputError(f"must be ≥ 1, got {args.frames}", None, "--frames")
+    if args.gt is not None:
+        from .data.sequence import load_gt
+        gt = load_gt(args.gt)
+        names = [n for n in m.joint_names if n in gt.joints]
+        J = np.asarray(gt.joints3d)[:, [gt.joints.index(n) for n in names]]
+        source, where = args.gt, "joints"
+    else:
+        from .mocap.bvh import read_bvh
+        from .mocap.retarget import skeleton_targets, to_world
+        from .model import JOINTS15
+        targets, family = skeleton_targets(read_bvh(args.bvh))
+        W = to_world(targets, family, args.units).joints
+        # a BVH's Head joint is the skull base, the model's head the skull top: left out
+        names = [n for n in m.joint_names if n in JOINTS15 and n != "head"]
+        J = W[:, [JOINTS15.index(n) for n in names]]
+        source, where = args.bvh, None
+    if len(names) < 3:
+        raise InputError(f"at least 3 of the {m.name} model's joints are needed ({', '.join(m.joint_names)}), "
+                         f"found {len(names)}", source, where)
+    p = fit_proportions(m, J, names, frames=args.frames)
+    check = _model(args.model)
+    check.set_proportions(p)
+    T = torch.as_tensor(J, dtype=m.dtype)
+    pick = torch.linspace(0, T.shape[0] - 1, min(args.frames, T.shape[0])).round().long().unique()
+    r = fit_joints_3d(check, T[pick], names, free=("x_a",))
+    idx = [check.joint_names.index(n) for n in names]
+    err = float((check.joints(r.x)[:, idx] - T[pick]).norm(dim=-1).mean()) * 1000
+    out = {"model": m.name, "source": str(source), "joints": names, "frames_fitted": int(len(pick)),
+           "fit_error_mm": round(err, 2), "proportions": {k: round(v, 5) for k, v in p.items()}}
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(out, indent=1))
+    print(json.dumps({k: v for k, v in out.items() if k != "proportions"} | {"out": str(args.out)}))
+    return 0
+
+
 def cmd_experiment(args) -> int:
     from .data.experiments import run_experiment
     summary = run_experiment(args.which, args.out, frames=args.frames, methods=args.methods.split(","),
@@ -422,6 +469,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", help="PNG of the error over time")
     p.add_argument("--per-frame", action="store_true", help="include per-frame errors in the JSON")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("proportions", help="fit the model's proportions to a subject's 3D joints (gt.json or BVH), "
+                                           "for track --proportions")
+    p.add_argument("--gt", help="a sequence's gt.json (joints3d, any rigid frame with y down, e.g. camera coordinates)")
+    p.add_argument("--bvh", help="a BVH clip of the subject (CMU, Bandai Namco, FAIR skeletons; the head left out)")
+    p.add_argument("--units", default="auto", help="the BVH's units: auto | m | cm | mm | inch | cmu")
+    p.add_argument("--model", default="human", help="human | arm | arm_left | PATH")
+    p.add_argument("--frames", type=int, default=6, help="frames fitted, spread over the clip (their median)")
+    p.add_argument("--out", required=True, help="proportions.json to write")
+    p.set_defaults(func=cmd_proportions)
 
     p = sub.add_parser("synth", help="render a BVH motion-capture clip (retargeted onto the model) into a sequence")
     p.add_argument("--bvh", required=True, help="BVH file (CMU, Bandai Namco, FAIR skeletons)")
