@@ -295,7 +295,7 @@ def cmd_proportions(args) -> int:
     idx = [check.joint_names.index(n) for n in names]
     err = float((check.joints(r.x)[:, idx] - T[pick]).norm(dim=-1).mean()) * 1000
     out = {"model": m.name, "source": str(source), "joints": names, "frames_fitted": int(len(pick)),
-           "fit_error_mm": round(err, 2), "proportions": {k: round(v, 5) for k, v in p.items()}}
+           "fit_error_mm": round(err, 2), "proportions": p}       # unrounded: a bound stays within it
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(out, indent=1))
     print(json.dumps({k: v for k, v in out.items() if k != "proportions"} | {"out": str(args.out)}))
