@@ -67,6 +67,18 @@ def test_set_proportions_rejects_bad_values(values, field):
     assert torch.equal(m.layout.default, before)           # nothing half-set
 
 
+def test_set_proportions_takes_a_bound_through_float32():
+    """A fit in float32 that stops at a bound gives the bound rounded to float32: accepted."""
+    m = BodyModel("human")
+    L = m.layout
+    for i, n in enumerate(L.names):
+        if L.mask("x_i")[i]:
+            for b in (L.lower[i], L.upper[i]):
+                v = float(torch.tensor(float(b), dtype=torch.float32))
+                m.set_proportions({n: v})
+                assert float(L.lower[i]) <= float(L.default[i]) <= float(L.upper[i])
+
+
 def _proportioned_sequence(out, size=(640, 480)):
     """A two-frame sequence of a body with shorter arms, narrower shoulders and longer thighs than
     the defaults; returns the folder and those proportions."""

@@ -408,10 +408,11 @@ class BodyModel:
                 raise InputError(f"must be a finite number, got {v!r}", source, f"proportions.{n}")
             i = L.index(n)
             lo, hi = float(L.lower[i]), float(L.upper[i])
-            if not lo <= v <= hi:
+            tol = 1e-6 * max(1.0, abs(lo), abs(hi))         # a bound that went through float32 is in
+            if not lo - tol <= v <= hi + tol:
                 raise InputError(f"{v} is outside the parameter's bounds [{lo:.4g}, {hi:.4g}]", source,
                                  f"proportions.{n}")
-            new[i] = float(v)
+            new[i] = min(max(float(v), lo), hi)
         L.default = new
 
     def _check(self, x: torch.Tensor) -> torch.Tensor:
