@@ -55,8 +55,7 @@ def main():
             from dataclasses import replace
 
             from torchtrack.ik import fit_proportions
-            jn = [n for n in m.joint_names if n in gt.joints]
-            m.set_proportions(fit_proportions(m, np.asarray(gt.joints3d)[:, [gt.joints.index(n) for n in jn]], jn))
+            m.set_proportions(fit_proportions(m, gt.joints3d, gt.joints))
             pool, _ = initialize_from_clicks(m, cam, compute_features(seq.frame(0)), ini, k=7,
                                              config=replace(cfg, hold_proportions=True))
         else:

@@ -163,8 +163,7 @@ def main():
             from torchtrack import BodyModel
             from torchtrack.ik import fit_proportions
             mo = BodyModel(model)
-            jn = [n for n in mo.joint_names if n in gt.joints]
-            kw["proportions"] = fit_proportions(mo, np.asarray(gt.joints3d)[:, [gt.joints.index(n) for n in jn]], jn)
+            kw["proportions"] = fit_proportions(mo, gt.joints3d, gt.joints)
         res = track_sequence(seq, model=model, progress=False, **kw)
         ev = evaluate(res, gt)
         t = res["time_per_frame"]

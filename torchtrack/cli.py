@@ -261,7 +261,7 @@ def cmd_proportions(args) -> int:
     import numpy as np
     import torch
 
-    from .ik import fit_joints_3d, fit_proportions
+    from .ik import fit_joints_3d, fit_proportions, spread_frames
     if (args.gt is None) == (args.bvh is None):
         raise InputError("give one of --gt and --bvh", None, "--gt")
     m = _model(args.model)
@@ -290,7 +290,7 @@ def cmd_proportions(args) -> int:
     check = _model(args.model)
     check.set_proportions(p)
     T = torch.as_tensor(J, dtype=m.dtype)
-    pick = torch.linspace(0, T.shape[0] - 1, min(args.frames, T.shape[0])).round().long().unique()
+    pick = spread_frames(T.shape[0], args.frames)
     r = fit_joints_3d(check, T[pick], names, free=("x_a",))
     idx = [check.joint_names.index(n) for n in names]
     err = float((check.joints(r.x)[:, idx] - T[pick]).norm(dim=-1).mean()) * 1000

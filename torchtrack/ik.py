@@ -234,20 +234,27 @@ def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prio
 TRUNK = ("pelvis", "thorax", "head", "l_shoulder", "r_shoulder", "l_hip", "r_hip")
 
 
+def spread_frames(n: int, k: int) -> torch.Tensor:
+    """Up to k frame indices (long) spread evenly over n frames, first and last included."""
+    return torch.linspace(0, n - 1, min(k, n)).round().long().unique()
+
+
 def fit_proportions(model: BodyModel, joints: torch.Tensor, joint_names: Sequence[str] | None = None,
                     frames: int = 6) -> dict:
     """The proportions x_i (name → value; left and right mirrored) of ``model`` that best fit 3D
     joint positions ``joints`` (T, J, 3) metres (any rigid frame with y down, e.g. camera
-    coordinates; ``joint_names``: the J names, default the model's), from up to ``frames`` frames
-    spread over T: one staged 3D IK fit (``fit_joints_3d``, x_a per frame and x_i free), the
-    median of the frames' x_i. Proportions no joint depends on (a hand's or a foot's length)
-    keep their defaults. For an oracle (ground truth → ``BodyModel.set_proportions``) or a
-    subject measured once."""
+    coordinates; ``joint_names``: the J names, default the model's; names the model lacks are
+    ignored), from up to ``frames`` frames spread over T: one staged 3D IK fit
+    (``fit_joints_3d``, x_a per frame and x_i free), the median of the frames' x_i. Proportions no
+    joint depends on (a hand's or a foot's length) keep their defaults. For an oracle (ground
+    truth → ``BodyModel.set_proportions``) or a subject measured once."""
     J = torch.as_tensor(joints, dtype=model.dtype, device=model.device)
     if J.ndim == 2:
         J = J.unsqueeze(0)
-    pick = torch.linspace(0, J.shape[0] - 1, min(frames, J.shape[0])).round().long().unique()
-    r = fit_joints_3d(model, J[pick], joint_names, free=("x_a", "x_i"), mirror=True)
+    if joint_names is not None:
+        keep = [i for i, n in enumerate(joint_names) if n in model.joint_names]
+        J, joint_names = J[:, keep], [joint_names[i] for i in keep]
+    r = fit_joints_3d(model, J[spread_frames(J.shape[0], frames)], joint_names, free=("x_a", "x_i"), mirror=True)
     L = model.layout
     xi = L.mask("x_i")
     v = r.x[:, xi].median(0).values

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from ..errors import InputError
-from ..ik import _fit, _jacobian_3d, _staged, _targets
+from ..ik import _fit, _jacobian_3d, _staged, _targets, spread_frames
 from ..model import JOINTS15, BodyModel
 from ..optim import OptimOptions
 from .bvh import Motion
@@ -216,7 +216,7 @@ def retarget(model: BodyModel, world: np.ndarray, n_shape_frames: int = 8, progr
     Tn = tgt_all.shape[0]
     frames = _frames_for(model)
     # 1. proportions
-    pick = torch.linspace(0, Tn - 1, min(n_shape_frames, Tn)).round().long().unique()
+    pick = spread_frames(Tn, n_shape_frames)
     ts = tgt_all[pick]
     r0 = _cold(model, frames, ts, _start(model, ts), L.mask("x_a", "x_i"))
     xi = L.mask("x_i")

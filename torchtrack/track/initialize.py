@@ -102,8 +102,6 @@ def click_targets(model, init, camera):
     return names, t.unsqueeze(0)
 
 
-
-
 def face_camera(model, camera, x: torch.Tensor) -> torch.Tensor:
     """x (B, D) with the root turned level (pitch and roll 0) and its heading towards the camera
     centre: at zero root angles the body faces −z, so the heading ψ = atan2(−d_x, −d_z) of
