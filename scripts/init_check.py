@@ -2,7 +2,7 @@
 """How far in 3D is the initialisation from the truth? Prints one JSON object.
 
     python scripts/init_check.py --out DIR [--pose-prior 0.3] [--proportion-prior 0.2] [--upright-sigma 0.5]
-                                  [--true-proportions]
+                                  [--true-proportions] [--size 0.9]
                                   [--set ten|heldout|far|...] [--frames 40]
 
 Makes (once, under DIR/seq, as ``scripts/track_set.py`` does) the body sequences of
@@ -36,12 +36,16 @@ def main():
     ap.add_argument("--true-proportions", action="store_true",
                     help="an oracle: hold the proportions fitted to the ground-truth joints of the sequence "
                          "(torchtrack.ik.fit_proportions) instead of fitting them to the clicks")
+    ap.add_argument("--size", type=float, default=None,
+                    help="InitConfig.size: the body size the proportion prior pulls to, a fraction of the "
+                         "defaults (default: InitConfig's, 0.9 for a body since session 14)")
     args = ap.parse_args()
     from torchtrack import BodyModel
     from torchtrack.data.sequence import Sequence, load_init
     from torchtrack.image import compute_features
     from torchtrack.track.initialize import InitConfig, initialize_from_clicks
-    cfg = InitConfig(pose_prior=args.pose_prior, proportion_prior=args.proportion_prior, upright_sigma=args.upright_sigma)
+    cfg = InitConfig(pose_prior=args.pose_prior, proportion_prior=args.proportion_prior, upright_sigma=args.upright_sigma,
+                     size=args.size)
     names = [n for n in (SETS[args.set] if args.set else SETS["ten"] + SETS["heldout"]) if not n.startswith("arm")]
     rows = {}
     for name in names:
@@ -71,6 +75,7 @@ def main():
     mean = {k: round(float(np.mean([r[k] for r in rows.values()])), 2) for k in next(iter(rows.values()))}
     print(json.dumps({"pose_prior": args.pose_prior, "proportion_prior": args.proportion_prior,
                       "upright_sigma": args.upright_sigma, "true_proportions": args.true_proportions,
+                      "size": args.size,
                       "sequences": rows, "mean": mean}))
 
 

@@ -96,9 +96,8 @@ def test_tracker_with_jumps_runs_within_bounds(body_seq):
     m = BodyModel("human")
     poses = json.loads((body_seq / "poses.json").read_text())
     L = m.layout
-    x0 = L.vector(batch=1, dtype=m.dtype)
-    xa = L.mask("x_a")
-    x0[:, xa] = torch.tensor(poses["poses"][1], dtype=m.dtype)[xa]      # the rendered pose, our shape
+    x0 = torch.tensor(poses["poses"][1], dtype=m.dtype)[None]          # the rendered pose and proportions
+    x0[:, L.mask("x_d")] = L.default.to(m.dtype)[L.mask("x_d")]         # our limbs' widths
     feats = compute_features(seq.frame(1), seq.frame(0))
     plain = MultipleHypothesisTracker(m, seq.camera, MHTConfig(hypotheses=3, directions=1, iterations=2))
     jumpy = MultipleHypothesisTracker(m, seq.camera, MHTConfig(hypotheses=3, directions=1, iterations=2, jumps=1))
@@ -358,6 +357,47 @@ def test_initialisation_recovers_proportions_unlike_the_default(tmp_path):
     ratio = np.array([float(pool[0, L.index(n)]) / float(x[L.index(n)]) for n in names])
     scaled = ratio / np.median(ratio)
     assert np.abs(scaled - 1).max() < 0.05, dict(zip(names, scaled.round(3)))
+
+
+def test_size_prior_sets_the_body_size(tmp_path):
+    """A monocular view fixes a body's proportions up to its size (a larger body further away looks
+    the same), so the initialisation's size prior (``InitConfig.size``) decides the size. A body at
+    0.9 of the model's default proportions, its limbs near the image plane, exact clicks: with the
+    prior at 0.9 (the body default) its limb lengths come out within 4 % and its depth within 4 %;
+    with the prior at 1 the same clicks give a body over 4 % too big and too far away (measured:
+    0.98 / 0.98 against 1.056 / 1.053). The model's defaults are as they were afterwards."""
+    from torchtrack.data.sequence import Sequence, load_init
+    from torchtrack.data.synth import Renderer
+    from torchtrack.image import compute_features
+    from torchtrack.track.initialize import BODY_SIZE, InitConfig
+    assert InitConfig().body_size(BodyModel("human")) == BODY_SIZE == 0.9
+    assert InitConfig().body_size(BodyModel("arm")) == 1.0
+    assert InitConfig(hold_proportions=True, size=0.8).body_size(BodyModel("human")) == 1.0
+    cam = Camera.default(640, 480)
+    r = Renderer("human", cam, seed=5)
+    L = r.model.layout
+    x = L.vector({"root_tz": 4.0, "root_yaw": 10 * D, "l_shoulder_abd": 40 * D, "r_shoulder_abd": 30 * D,
+                  "l_elbow_flex": 15 * D, "r_elbow_flex": 10 * D, "l_hip_abd": 8 * D, "r_hip_abd": 6 * D})
+    xi = L.mask("x_i")
+    x[xi] *= 0.9
+    r.write_sequence(tmp_path, x[None])
+    seq = Sequence(tmp_path)
+    m = BodyModel("human")
+    before = m.layout.default.clone()
+    ini = load_init(tmp_path / "init.json", m.joint_names, seq.camera)
+    feats = compute_features(seq.frame(0))
+    names = [f"{s}_{n}" for s in "lr" for n in ("upper_arm_length", "forearm_length", "thigh_length",
+                                                 "shin_length")] + ["spine_length"]
+    out = {}
+    for size in (0.9, 1.0):
+        pool, _ = initialize_from_clicks(m, seq.camera, feats, ini, k=3, config=InitConfig(size=size))
+        ratio = np.median([float(pool[0, L.index(n)]) / float(x[L.index(n)]) for n in names])
+        depth = float(seq.camera.to_camera(m.joints(pool[:1]))[0, 0, 2]) / float(
+            seq.camera.to_camera(m.joints(x[None].to(m.dtype)))[0, 0, 2])
+        out[size] = (ratio, depth)
+    assert torch.equal(m.layout.default, before)
+    assert abs(out[0.9][0] - 1) < 0.04 and abs(out[0.9][1] - 1) < 0.04, out
+    assert out[1.0][0] > 1.04 and out[1.0][1] > 1.04 and out[1.0][0] > out[0.9][0] + 0.05, out
 
 
 def test_arm_pose_from_body_puts_the_arm_where_the_body_has_it():

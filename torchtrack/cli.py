@@ -225,7 +225,7 @@ def cmd_track(args) -> int:
                          diffusion=args.diffusion, samples=args.samples, css_scale=args.css_scale,
                          flow_preset=args.flow_preset, flow_refinement=args.flow_refinement, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps, pose_sigma=args.pose_sigma, k_occ=args.k_occ, upright_sigma=args.upright_sigma, track_upright_sigma=args.track_upright_sigma, colour_edges=args.colour_edges,
                          proportions=_proportions(args.proportions), proportions_source=args.proportions,
-                         pf_start=args.pf_start, max_size=args.max_size)
+                         pf_start=args.pf_start, max_size=args.max_size, size_prior=args.size_prior)
     write_result(res, args.out)
     t = res["time_per_frame"]
     print(json.dumps({"result": str(args.out), "model": res["model"], "frames": len(t),
@@ -438,6 +438,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--upright-sigma", type=float, default=None,
                    help="sigma (radians) of a body initialisation's pull of the root's pitch and roll to upright "
                         "(default 0.5; 5 before session 11: hardly any)")
+    p.add_argument("--size-prior", type=float, default=None, metavar="S",
+                   help="the size of the body the initialisation's proportion prior pulls to, a fraction of the "
+                        "model's defaults (a monocular view cannot tell a body's size; default 0.9 for a body, "
+                        "the median of the motion-capture skeletons, 1 for an arm; 0.55-1.45)")
     p.add_argument("--proportions", default=None, metavar="FILE",
                    help="JSON object of the subject's known proportions (x_i names of the model -> value, metres "
                         "for lengths; any subset; or such an object under \"proportions\"), held instead of "

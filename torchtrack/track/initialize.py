@@ -43,6 +43,20 @@ from .jumps import depth_flips
 # The body experiment's four seeds, three runs each: 70.0 ± 2.4 -> 71.5 ± 0.3 mm (within the noise).
 BODY_UPRIGHT_SIGMA = 0.5
 
+# The size of the body the initialisation's proportion prior pulls to, as a fraction of the model's
+# defaults (``InitConfig.size``'s default for a body). A monocular view fixes proportions, not size
+# (a larger body further away projects the same), so the prior alone sets the body's size, and with
+# it the depth and the root-relative 3D error. The defaults are Drillis and Contini's segment
+# ratios for a stature of 1.75 m; the joint-centre skeletons of the 23 motion-capture clips in
+# ../shared/data/mocap (``torchtrack.ik.fit_proportions`` on each) are 0.76–0.97 of them (median
+# of each clip's median over spine, upper arm, forearm, thigh, shin, neck, clavicle and hip
+# width: 0.89; per family Bandai Namco 0.79, CMU 0.81–0.89, FAIR 0.94). Session 14, frame 0
+# (scripts/init_check.py --size S): the eight foreign bodies (--set foreign) 115.1 mm at 1.0,
+# 106.3 at 0.9, 108.5 at 0.85, 108.7 at 0.8; the same clips on the tracker's own body retargeted to
+# each clip's skeleton (--set foreign_own) 116.9 -> 102.2 at 0.9; the body experiment's four seeds
+# (rendered at the defaults, with ±mismatch; --set bodies) 37.5 -> 56.1.
+BODY_SIZE = 0.9
+
 
 @dataclass
 class InitConfig:
@@ -61,6 +75,18 @@ class InitConfig:
     # hold the proportions x_i at the model's defaults throughout (known proportions: set them with
     # ``BodyModel.set_proportions``); False: stages 1 and 3 fit them
     hold_proportions: bool = False
+    # the size of the body stage 1's proportion prior pulls to and the fits start from, a fraction of
+    # the model's default proportions; None: ``BODY_SIZE`` for a body, 1 for an arm (ignored when
+    # the proportions are held)
+    size: float | None = None
+
+    def body_size(self, model) -> float:
+        """The fraction of the default proportions the initialisation's prior centres on."""
+        if self.hold_proportions:
+            return 1.0
+        if self.size is not None:
+            return float(self.size)
+        return 1.0 if model.is_arm else BODY_SIZE
 
     def priors(self, model) -> tuple[float, float]:
         """(pose_prior, proportion_prior) for ``model``."""
@@ -204,6 +230,19 @@ def initialize_from_clicks(model, camera, features, init, k: int = 7, config: In
         results (reprojection errors, number of flips kept).
     """
     cfg = config or InitConfig()
+    size = cfg.body_size(model)
+    if size == 1.0:
+        return _initialize(model, camera, features, init, k, cfg, cost, body_clicks)
+    L = model.layout                     # the prior's centre and the fits' start: the defaults × size
+    saved = L.default
+    L.default = torch.where(L.mask("x_i").to(saved.device), saved * size, saved)
+    try:
+        return _initialize(model, camera, features, init, k, cfg, cost, body_clicks)
+    finally:
+        L.default = saved
+
+
+def _initialize(model, camera, features, init, k, cfg, cost, body_clicks):
     pose_prior, proportion_prior = cfg.priors(model)
     L = model.layout
     names, target = click_targets(model, init, camera)

@@ -126,7 +126,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    k_occ: float | None = None, upright_sigma: float | None = None,
                    track_upright_sigma: float | None = None,
                    pipeline: bool | None = None, colour_edges: bool = False,
-                   proportions: dict | None = None, proportions_source=None) -> dict:
+                   proportions: dict | None = None, proportions_source=None,
+                   size_prior: float | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -176,6 +177,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--pose-sigma", pose_sigma is None or pose_sigma >= 0, pose_sigma),
               ("--k-occ", k_occ is None or k_occ >= 0, k_occ),
               ("--upright-sigma", upright_sigma is None or upright_sigma > 0, upright_sigma),
+              ("--size-prior", size_prior is None or 0.55 <= size_prior <= 1.45, size_prior),
               ("--track-upright-sigma", track_upright_sigma is None or track_upright_sigma >= 0, track_upright_sigma),
               ("--max-size", isinstance(max_size, int) and max_size >= 0, max_size)]
     for opt, ok, v in checks:
@@ -231,7 +233,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         cost = replace(cost, upright_sigma=track_upright_sigma)
     # the initialisation's cost: an arm's takes the tracking k, a body's keeps the defaults (k = 0.1)
     init_cost = CostConfig(k_occ=cost.k_occ) if kind == "arm" else None
-    init_cfg = InitConfig(upright_sigma=upright_sigma, hold_proportions=proportions is not None)
+    init_cfg = InitConfig(upright_sigma=upright_sigma, hold_proportions=proportions is not None, size=size_prior)
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
                     dynamics=dynamics, memory=memory, jumps=jumps)
@@ -265,7 +267,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "colour_edges": bool(colour_edges), "dynamics": dynamics, "memory": memory, "jumps": jumps,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
-                        "proportions": None if proportions is None else dict(proportions)}}
+                        "proportions": None if proportions is None else dict(proportions),
+                        "size_prior": init_cfg.body_size(m)}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
     if particle:
@@ -300,6 +303,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     # one initialisation for every method: the paper's pool size (or more), cut to k
                     k_init = max(cfg.hypotheses, d["hypotheses"])
                     key = (name, k_init, rng.start, None if init_cost is None else init_cost.k_occ, init_cfg.upright(m),
+                           init_cfg.body_size(m),
                            None if proportions is None else tuple(sorted(proportions.items())))
                     if init_cache is not None and key in init_cache:
                         pool, info = init_cache[key]
