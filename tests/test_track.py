@@ -373,6 +373,10 @@ def test_size_prior_sets_the_body_size(tmp_path):
     assert InitConfig().body_size(BodyModel("human")) == BODY_SIZE == 0.9
     assert InitConfig().body_size(BodyModel("arm")) == 1.0
     assert InitConfig(hold_proportions=True, size=0.8).body_size(BodyModel("human")) == 1.0
+    from torchtrack.track.run import track_sequence
+    for bad in (0.1, float("nan")):                                  # checked before any work
+        with pytest.raises(InputError, match="size-prior"):
+            track_sequence(tmp_path / "none", size_prior=bad)
     cam = Camera.default(640, 480)
     r = Renderer("human", cam, seed=5)
     L = r.model.layout

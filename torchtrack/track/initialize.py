@@ -54,7 +54,8 @@ BODY_UPRIGHT_SIGMA = 0.5
 # (scripts/init_check.py --size S): the eight foreign bodies (--set foreign) 115.1 mm at 1.0,
 # 106.3 at 0.9, 108.5 at 0.85, 108.7 at 0.8; the same clips on the tracker's own body retargeted to
 # each clip's skeleton (--set foreign_own) 116.9 -> 102.2 at 0.9; the body experiment's four seeds
-# (rendered at the defaults, with ±mismatch; --set bodies) 37.5 -> 56.1.
+# (rendered at the defaults, with ±mismatch; --set bodies) 37.5 -> 56.1, so the experiment now
+# renders its body at this size (``torchtrack.data.experiments``). README, "Body size".
 BODY_SIZE = 0.9
 
 

@@ -160,6 +160,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``torchtrack.ik.fit_proportions``), made the model's defaults (``BodyModel.set_proportions``;
     ``proportions_source`` is the file named in its errors) and held through the initialisation
     (``InitConfig.hold_proportions``) and the tracking; None: fitted to the clicks (§5).
+    ``size_prior``: the body size the initialisation's proportion prior pulls to, a fraction of
+    the model's defaults (``InitConfig.size``; default ``initialize.BODY_SIZE`` = 0.9 for a body,
+    1 for an arm; a monocular view cannot tell a body's size, so this sets its depth).
     ``flow_preset`` / ``flow_refinement``: the DIS optical flow (``FLOW_DEFAULTS`` per model kind
     when the preset is not given: a body ``medium`` without variational refinement, an arm
     ``ultrafast``; a preset given alone keeps its own refinement)."""
