@@ -5,6 +5,7 @@ errors as JSON: how session 5 judged tracking changes (README, "Tracking").
     python scripts/track_set.py --out DIR [--set ten|heldout|arms|bodies|mocap_arms|far|foreign|foreign_high|foreign_own|all] [--frames 40]
                                 [--jitter N [--jitter-px 0.001]] [--true-proportions]
                                 [--set-kw velocity=1.0 --set-kw flow_preset='"medium"' ...]
+                                [--cost-kw sigma_flow=6.0 ...]
 
 Makes (once, under DIR/seq) the sequences of the chosen set with `torchtrack synth` (clips from
 ../shared/data/mocap, or MOCAP=path) or `make_sequence` (the §6 experiments), tracks each with
@@ -128,6 +129,9 @@ def main():
     ap.add_argument("--keep", action="store_true", help="write each result.json under DIR/result")
     ap.add_argument("--set-kw", action="append", default=[], metavar="KEY=VALUE",
                     help="a track_sequence keyword (VALUE a Python literal), repeatable")
+    ap.add_argument("--cost-kw", action="append", default=[], metavar="KEY=VALUE",
+                    help="a CostConfig field (VALUE a Python literal), repeatable; the rest as track sets them "
+                         "(run.POSE_DEFAULTS, run.OCCLUSION_DEFAULTS, run.FLOW_SIGMA_DEFAULTS per model kind)")
     ap.add_argument("--jitter", type=int, default=0, metavar="N",
                     help="also track every sequence N more times, each click moved by a random "
                          "offset of --jitter-px: the set means' spread under changes that should not "
@@ -140,13 +144,19 @@ def main():
     from torchtrack.data.sequence import load_gt
     from torchtrack.eval.metrics import evaluate
     from torchtrack.track.run import track_sequence
-    kw = {}
-    for item in args.set_kw:
-        key, _, value = item.partition("=")
-        try:
-            kw[key] = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            sys.exit(f"track_set: --set-kw {item!r}: the value is not a Python literal")
+    kw, cost_kw = {}, {}
+    for opt, items, into in (("--set-kw", args.set_kw, kw), ("--cost-kw", args.cost_kw, cost_kw)):
+        for item in items:
+            key, _, value = item.partition("=")
+            try:
+                into[key] = ast.literal_eval(value)
+            except (ValueError, SyntaxError):
+                sys.exit(f"track_set: {opt} {item!r}: the value is not a Python literal")
+    if cost_kw:
+        from torchtrack.cost import CostConfig
+        unknown = sorted(set(cost_kw) - set(CostConfig.__dataclass_fields__))
+        if unknown:
+            sys.exit(f"track_set: --cost-kw {unknown[0]!r}: not a CostConfig field")
     out = Path(args.out) / "seq"
     rows = {}
     for name in SETS[args.set]:
@@ -164,6 +174,12 @@ def main():
             from torchtrack.ik import fit_proportions
             mo = BodyModel(model)
             kw["proportions"] = fit_proportions(mo, gt.joints3d, gt.joints)
+        if cost_kw:                              # track's per-kind defaults, then the overrides
+            from torchtrack.cost import CostConfig
+            from torchtrack.track.run import FLOW_SIGMA_DEFAULTS, OCCLUSION_DEFAULTS, POSE_DEFAULTS
+            kind = "arm" if model.startswith("arm") else "human"
+            kw["cost"] = CostConfig(**{"pose_sigma": POSE_DEFAULTS[kind], "k_occ": OCCLUSION_DEFAULTS[kind],
+                                       "sigma_flow": FLOW_SIGMA_DEFAULTS[kind], **cost_kw})
         res = track_sequence(seq, model=model, progress=False, **kw)
         ev = evaluate(res, gt)
         t = res["time_per_frame"]
@@ -186,7 +202,9 @@ def main():
             write_result(res, Path(args.out) / "result" / f"{name.replace(':', '_')}.json")
         print(f"{name:12s} {ev['mpjpe_mm']:7.1f} mm {ev['error_2d_px']:6.2f} px", file=sys.stderr, flush=True)
     kw.pop("proportions", None)
-    summary = {"set": args.set, "settings": {k: repr(v) for k, v in kw.items()}, "sequences": rows,
+    kw.pop("cost", None)
+    summary = {"set": args.set, "settings": {k: repr(v) for k, v in kw.items()}, "cost_settings": cost_kw,
+               "sequences": rows,
                "true_proportions": args.true_proportions}
     is_arm = {n: n.startswith("arm") or n.endswith(":arm") for n in rows}
     for kind, names in (("body", [n for n in rows if not is_arm[n]]), ("arm", [n for n in rows if is_arm[n]])):

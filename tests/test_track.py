@@ -15,7 +15,7 @@ from torchtrack.data.sequence import GroundTruth
 from torchtrack.eval.metrics import evaluate, procrustes_align
 from torchtrack.track import depth_flips, initialize_from_clicks, prune, uncertain_directions
 from torchtrack.track.initialize import BODY_UPRIGHT_SIGMA
-from torchtrack.track.run import OCCLUSION_DEFAULTS
+from torchtrack.track.run import FLOW_SIGMA_DEFAULTS, OCCLUSION_DEFAULTS
 
 D = math.pi / 180
 
@@ -202,6 +202,7 @@ def test_track_and_evaluate_cli(body_seq, tmp_path):
     assert res["settings"]["method"] == "mht" and len(res["time_per_frame"]) == T
     assert (res["settings"]["flow_preset"], res["settings"]["flow_refinement"]) == ("medium", 0)   # a body's flow
     assert res["settings"]["k_occ"] == OCCLUSION_DEFAULTS["human"]                                   # a body's eq. 5 k
+    assert res["settings"]["sigma_flow"] == FLOW_SIGMA_DEFAULTS["human"] == 3.0                      # and flow σ
     assert (res["settings"]["upright_sigma"], res["settings"]["track_upright_sigma"]) == (BODY_UPRIGHT_SIGMA, 0.0)
     assert ov.is_file() and ov.stat().st_size > 1000
     r = subprocess.run([sys.executable, "-m", "torchtrack", "evaluate", str(out), str(body_seq / "gt.json"),
@@ -465,8 +466,8 @@ def test_arm_initialisation_takes_the_torso_from_the_clicks(body_seq):
 
 def test_track_arm_from_body_clicks_cli(body_seq, tmp_path):
     """`track --model arm` on a sequence whose init.json clicks the whole body: follows the right
-    arm (the other clicks place its torso), with the arm's rest pull and eq. 5's k recorded in the
-    settings; a bad --pose-sigma or --k-occ is one clear error and no result."""
+    arm (the other clicks place its torso), with the arm's rest pull, eq. 5's k and flow σ recorded
+    in the settings; a bad --pose-sigma, --k-occ or --sigma-flow is one clear error and no result."""
     out = tmp_path / "arm.json"
     r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(body_seq), "--out", str(out), "--model", "arm",
                         "--frames", "0:3", "--quiet"], capture_output=True, text=True)
@@ -474,6 +475,7 @@ def test_track_arm_from_body_clicks_cli(body_seq, tmp_path):
     res = json.loads(out.read_text())
     assert res["joints"] == ["r_shoulder", "r_elbow", "r_wrist"] and res["settings"]["pose_sigma"] == 0.3
     assert res["settings"]["k_occ"] == OCCLUSION_DEFAULTS["arm"]
+    assert res["settings"]["sigma_flow"] == FLOW_SIGMA_DEFAULTS["arm"] == 9.0
     gt = json.loads((body_seq / "gt.json").read_text())
     g2 = np.array(gt["joints2d"])[:2][:, [gt["joints"].index(n) for n in res["joints"]]]
     assert np.linalg.norm(np.array(res["joints2d"])[:2] - g2, axis=-1).mean() < 3.0   # (this 6-frame copy moves fast after)
@@ -484,6 +486,9 @@ def test_track_arm_from_body_clicks_cli(body_seq, tmp_path):
     r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(body_seq), "--out", str(bad), "--model", "arm",
                         "--k-occ", "nan", "--quiet"], capture_output=True, text=True)
     assert r.returncode == 2 and "--k-occ" in r.stderr and "Traceback" not in r.stderr and not bad.exists()
+    r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(body_seq), "--out", str(bad), "--model", "arm",
+                        "--sigma-flow", "0", "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--sigma-flow" in r.stderr and "Traceback" not in r.stderr and not bad.exists()
 
 
 def test_tracking_does_not_depend_on_the_world_convention(body_seq, tmp_path):

@@ -223,7 +223,7 @@ def cmd_track(args) -> int:
                          iterations=args.iterations, progress=not args.quiet, velocity=args.velocity,
                          particles=args.particles, layers=args.layers, survival=args.survival,
                          diffusion=args.diffusion, samples=args.samples, css_scale=args.css_scale,
-                         flow_preset=args.flow_preset, flow_refinement=args.flow_refinement, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps, pose_sigma=args.pose_sigma, k_occ=args.k_occ, upright_sigma=args.upright_sigma, track_upright_sigma=args.track_upright_sigma, colour_edges=args.colour_edges,
+                         flow_preset=args.flow_preset, flow_refinement=args.flow_refinement, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps, pose_sigma=args.pose_sigma, k_occ=args.k_occ, sigma_flow=args.sigma_flow, upright_sigma=args.upright_sigma, track_upright_sigma=args.track_upright_sigma, colour_edges=args.colour_edges,
                          proportions=_proportions(args.proportions), proportions_source=args.proportions,
                          pf_start=args.pf_start, max_size=args.max_size, size_prior=args.size_prior)
     write_result(res, args.out)
@@ -435,6 +435,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--k-occ", type=float, default=None,
                    help="eq. 5's k: an occluded node costs k times an unmatched one (default: 0.6 for an arm, "
                         "0.4 for a body; the cost's own default, 0.1, made hiding a limb nearly free)")
+    p.add_argument("--sigma-flow", type=float, default=None,
+                   help="sigma (pixels) of the flow term's error distribution (default: 9 for an arm, whose "
+                        "ultrafast flow errs more on a fast limb; 3 for a body)")
     p.add_argument("--upright-sigma", type=float, default=None,
                    help="sigma (radians) of a body initialisation's pull of the root's pitch and roll to upright "
                         "(default 0.5; 5 before session 11: hardly any)")

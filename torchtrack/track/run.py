@@ -61,6 +61,18 @@ POSE_DEFAULTS = {"arm": 0.3, "human": 1.0}
 # the other leg make a knee's cost jump by 37 % of its range in one degree (tests/test_cost.py).
 OCCLUSION_DEFAULTS = {"arm": 0.6, "human": 0.4}
 
+# σ (pixels) of the flow term's ρ (``CostConfig.sigma_flow``) per model kind. The arm's flow is DIS
+# ``ultrafast`` (``FLOW_DEFAULTS``), whose error on a thin fast limb is about twice the body's
+# ``medium`` (session 15, against the rendered truth at interior nodes: median 0.48 / 1.35 / 1.95 px
+# for motions of 0–2 / 2–5 / 5–10 px, medium 0.24 / 0.66 / 1.71; both read a limb's motion 15–28 %
+# short), and at σ = 3 that short flow held the arm back where it turned fast. Measured with
+# scripts/track_set.py --set arms --jitter 2 --jitter-px 0.5 (4 arm sequences × 3 click sets): σ = 3
+# / 9 gave 67.7 / 48.3 mm MPJPE, 6.73 / 4.55 px, 73 / 85 % of frames under 5 px (9 better in 10 of
+# the 12 runs; 4.5, 6, 12, 18 tried once each: 57.2, 44.1, 61.0, 89.8 mm); --set mocap_arms
+# 136.8 / 141.0 mm, 29.6 / 29.5 px. The body keeps 3: on its four experiment seeds 9 gave 79.2 mm,
+# 3.89 px against 78.7, 4.15 (one run each), no clear gain.
+FLOW_SIGMA_DEFAULTS = {"arm": 9.0, "human": 3.0}
+
 # frames with a longer side above this are tracked resampled to it (``track_sequence(max_size=)``;
 # 0: at their own size). Off by default: on five motion-capture clips rendered at 1280x960, tracking
 # resampled to 640x480 was 1.8x faster but less accurate (mean MPJPE 93.6 -> 103.6 mm, 2D error
@@ -127,7 +139,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    track_upright_sigma: float | None = None,
                    pipeline: bool | None = None, colour_edges: bool = False,
                    proportions: dict | None = None, proportions_source=None,
-                   size_prior: float | None = None) -> dict:
+                   size_prior: float | None = None, sigma_flow: float | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -141,6 +153,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     body; or ``cost``'s when ``cost`` is given).
     ``k_occ``: eq. 5's k, an occluded node costs k ν_node (``CostConfig.k_occ``; default
     ``OCCLUSION_DEFAULTS`` per model kind: 0.6 for an arm, 0.4 for a body; or ``cost``'s).
+    ``sigma_flow``: σ (pixels) of the flow term (``CostConfig.sigma_flow``; default
+    ``FLOW_SIGMA_DEFAULTS`` per model kind: 9 for an arm, 3 for a body; or ``cost``'s).
     ``upright_sigma``: σ (radians) of the initialisation's pull of the root's pitch and roll to
     upright (``InitConfig.upright_sigma``; default ``initialize.BODY_UPRIGHT_SIGMA`` = 0.5 for a body; an arm's
     torso is held upright anyway).
@@ -179,6 +193,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--pf-start", pf_start in ("best", "pool"), pf_start),
               ("--pose-sigma", pose_sigma is None or pose_sigma >= 0, pose_sigma),
               ("--k-occ", k_occ is None or k_occ >= 0, k_occ),
+              ("--sigma-flow", sigma_flow is None or sigma_flow > 0, sigma_flow),
               ("--upright-sigma", upright_sigma is None or upright_sigma > 0, upright_sigma),
               ("--size-prior", size_prior is None or 0.55 <= size_prior <= 1.45, size_prior),
               ("--track-upright-sigma", track_upright_sigma is None or track_upright_sigma >= 0, track_upright_sigma),
@@ -227,7 +242,10 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         flow_preset, default_refinement = FLOW_DEFAULTS[kind]
         flow_refinement = default_refinement if flow_refinement is None else flow_refinement
     if cost is None:
-        cost = CostConfig(pose_sigma=POSE_DEFAULTS[kind], k_occ=OCCLUSION_DEFAULTS[kind])
+        cost = CostConfig(pose_sigma=POSE_DEFAULTS[kind], k_occ=OCCLUSION_DEFAULTS[kind],
+                          sigma_flow=FLOW_SIGMA_DEFAULTS[kind])
+    if sigma_flow is not None:
+        cost = replace(cost, sigma_flow=sigma_flow)
     if pose_sigma is not None:
         cost = replace(cost, pose_sigma=pose_sigma)
     if k_occ is not None:
@@ -264,7 +282,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
                         "factor": cfg.factor, "iterations": cfg.iterations, "velocity": cfg.velocity, "seed": seed,
                         "frames": [rng.start, rng.stop], "robust": cost.robust, "pose_sigma": cost.pose_sigma,
-                        "k_occ": cost.k_occ, "upright_sigma": init_cfg.upright(m),
+                        "k_occ": cost.k_occ, "sigma_flow": cost.sigma_flow, "upright_sigma": init_cfg.upright(m),
                         "track_upright_sigma": cost.upright_sigma,
                         "flow_preset": flow_preset, "flow_refinement": flow_refinement,
                         "colour_edges": bool(colour_edges), "dynamics": dynamics, "memory": memory, "jumps": jumps,
