@@ -64,8 +64,9 @@ OCCLUSION_DEFAULTS = {"arm": 0.6, "human": 0.4}
 # σ (pixels) of the flow term's ρ (``CostConfig.sigma_flow``) per model kind. The arm's flow is DIS
 # ``ultrafast`` (``FLOW_DEFAULTS``), whose error on a thin fast limb is about twice the body's
 # ``medium`` (session 15, against the rendered truth at interior nodes: median 0.48 / 1.35 / 1.95 px
-# for motions of 0–2 / 2–5 / 5–10 px, medium 0.24 / 0.66 / 1.71; both read a limb's motion 15–28 %
-# short), and at σ = 3 that short flow held the arm back where it turned fast. Measured with
+# for motions of 0–2 / 2–5 / 5–10 px, medium 0.24 / 0.66 / 1.71; both read a limb's motion short,
+# ultrafast by 24–57 %, medium by 14–21 %), and at σ = 3 that short flow held the arm back where it
+# turned fast (README, "The arm's flow σ"). Measured with
 # scripts/track_set.py --set arms --jitter 2 --jitter-px 0.5 (4 arm sequences × 3 click sets): σ = 3
 # / 9 gave 67.7 / 48.3 mm MPJPE, 6.73 / 4.55 px, 73 / 85 % of frames under 5 px (9 better in 10 of
 # the 12 runs; 4.5, 6, 12, 18 tried once each: 57.2, 44.1, 61.0, 89.8 mm); --set mocap_arms
