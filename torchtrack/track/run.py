@@ -69,7 +69,8 @@ OCCLUSION_DEFAULTS = {"arm": 0.6, "human": 0.4}
 # turned fast (README, "The arm's flow σ"). Measured with
 # scripts/track_set.py --set arms --jitter 2 --jitter-px 0.5 (4 arm sequences × 3 click sets): σ = 3
 # / 9 gave 67.7 / 48.3 mm MPJPE, 6.73 / 4.55 px, 73 / 85 % of frames under 5 px (9 better in 10 of
-# the 12 runs; 4.5, 6, 12, 18 tried once each: 57.2, 44.1, 61.0, 89.8 mm); --set mocap_arms
+# the 12 runs; 4.5, 6, 12, 18 tried once each: 57.2, 44.1, 61.0, 89.8 mm); on three other real
+# backgrounds (scripts/arm_backgrounds.py, 6 sequences) 108.9 / 86.1 mm, 21.4 / 16.1 px; --set mocap_arms
 # 136.8 / 141.0 mm, 29.6 / 29.5 px. The body keeps 3: on its four experiment seeds 9 gave 79.2 mm,
 # 3.89 px against 78.7, 4.15 (one run each), no clear gain.
 FLOW_SIGMA_DEFAULTS = {"arm": 9.0, "human": 3.0}
