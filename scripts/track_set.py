@@ -131,7 +131,7 @@ def main():
                     help="a track_sequence keyword (VALUE a Python literal), repeatable")
     ap.add_argument("--cost-kw", action="append", default=[], metavar="KEY=VALUE",
                     help="a CostConfig field (VALUE a Python literal), repeatable; the rest as track sets them "
-                         "(run.POSE_DEFAULTS, run.OCCLUSION_DEFAULTS, run.FLOW_SIGMA_DEFAULTS per model kind)")
+                         "(run.tracking_cost: the per-kind defaults)")
     ap.add_argument("--jitter", type=int, default=0, metavar="N",
                     help="also track every sequence N more times, each click moved by a random "
                          "offset of --jitter-px: the set means' spread under changes that should not "
@@ -154,6 +154,7 @@ def main():
                 sys.exit(f"track_set: {opt} {item!r}: the value is not a Python literal")
     if cost_kw:
         from torchtrack.cost import CostConfig
+        from torchtrack.track.run import tracking_cost
         unknown = sorted(set(cost_kw) - set(CostConfig.__dataclass_fields__))
         if unknown:
             sys.exit(f"track_set: --cost-kw {unknown[0]!r}: not a CostConfig field")
@@ -175,11 +176,7 @@ def main():
             mo = BodyModel(model)
             kw["proportions"] = fit_proportions(mo, gt.joints3d, gt.joints)
         if cost_kw:                              # track's per-kind defaults, then the overrides
-            from torchtrack.cost import CostConfig
-            from torchtrack.track.run import FLOW_SIGMA_DEFAULTS, OCCLUSION_DEFAULTS, POSE_DEFAULTS
-            kind = "arm" if model.startswith("arm") else "human"
-            kw["cost"] = CostConfig(**{"pose_sigma": POSE_DEFAULTS[kind], "k_occ": OCCLUSION_DEFAULTS[kind],
-                                       "sigma_flow": FLOW_SIGMA_DEFAULTS[kind], **cost_kw})
+            kw["cost"] = tracking_cost("arm" if model.startswith("arm") else "human", **cost_kw)
         res = track_sequence(seq, model=model, progress=False, **kw)
         ev = evaluate(res, gt)
         t = res["time_per_frame"]

@@ -75,6 +75,14 @@ OCCLUSION_DEFAULTS = {"arm": 0.6, "human": 0.4}
 # 3.89 px against 78.7, 4.15 (one run each), no clear gain.
 FLOW_SIGMA_DEFAULTS = {"arm": 9.0, "human": 3.0}
 
+
+def tracking_cost(kind: str, **fields) -> CostConfig:
+    """The ``CostConfig`` ``track`` uses for a model kind (``arm`` or ``human``): the per-kind
+    defaults above (``POSE_DEFAULTS``, ``OCCLUSION_DEFAULTS``, ``FLOW_SIGMA_DEFAULTS``), then
+    ``fields`` over them."""
+    return CostConfig(**{"pose_sigma": POSE_DEFAULTS[kind], "k_occ": OCCLUSION_DEFAULTS[kind],
+                         "sigma_flow": FLOW_SIGMA_DEFAULTS[kind], **fields})
+
 # frames with a longer side above this are tracked resampled to it (``track_sequence(max_size=)``;
 # 0: at their own size). Off by default: on five motion-capture clips rendered at 1280x960, tracking
 # resampled to 640x480 was 1.8x faster but less accurate (mean MPJPE 93.6 -> 103.6 mm, 2D error
@@ -244,8 +252,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         flow_preset, default_refinement = FLOW_DEFAULTS[kind]
         flow_refinement = default_refinement if flow_refinement is None else flow_refinement
     if cost is None:
-        cost = CostConfig(pose_sigma=POSE_DEFAULTS[kind], k_occ=OCCLUSION_DEFAULTS[kind],
-                          sigma_flow=FLOW_SIGMA_DEFAULTS[kind])
+        cost = tracking_cost(kind)
     if sigma_flow is not None:
         cost = replace(cost, sigma_flow=sigma_flow)
     if pose_sigma is not None:
