@@ -36,12 +36,59 @@ def test_generalised_eigendirections_match_scipy():
             assert abs(float((v * w * v).sum()) - 1) < 1e-9
 
 
+
+def test_generalised_eigendirections_with_a_full_metric_match_scipy():
+    """W as (B, F, F) matrices (``joint_metric``): H v = λ W v against scipy's generalised eigh."""
+    sl = pytest.importorskip("scipy.linalg")
+    g = torch.Generator().manual_seed(1)
+    A = torch.randn(3, 5, 5, generator=g, dtype=torch.float64)
+    H = A @ A.transpose(1, 2) + 0.1 * torch.eye(5, dtype=torch.float64)
+    C = torch.randn(3, 5, 5, generator=g, dtype=torch.float64)
+    W = C @ C.transpose(1, 2) + 0.5 * torch.eye(5, dtype=torch.float64)
+    lam, V = uncertain_directions(H, W, 3)
+    for b in range(3):
+        ev, _ = sl.eigh(H[b].numpy(), W[b].numpy())
+        assert np.allclose(lam[b].numpy(), ev[:3])
+        for j in range(3):
+            v = V[b, j]
+            assert torch.allclose(H[b] @ v, lam[b, j] * (W[b] @ v), atol=1e-9)
+            assert abs(float(v @ W[b] @ v) - 1) < 1e-9
+
+
+def test_joint_metric_measures_joint_motion():
+    """δᵀWδ of ``joint_metric`` is the mean squared displacement of the 3D joints under a small
+    step δ (finite differences), plus the floor; a hand's flex moves no joint and gets the floor."""
+    from torchtrack.track.hypotheses import joint_metric
+    m = BodyModel("human", dtype=torch.float64)
+    L = m.layout
+    g = torch.Generator().manual_seed(2)
+    x = L.clamp(L.vector(batch=2, dtype=m.dtype) + 0.3 * torch.randn(2, L.dim, generator=g, dtype=m.dtype)
+                * L.mask("joint").to(m.dtype))
+    free = L.mask("x_a").bool()
+    wl = L.metric(dtype=m.dtype)[free]
+    W = joint_metric(m, x, free, wl, floor=1e-6)
+    assert W.shape == (2, int(free.sum()), int(free.sum()))
+    d = 1e-4 * torch.randn(2, int(free.sum()), generator=g, dtype=m.dtype)
+    step = torch.zeros_like(x)
+    step[:, free] = d
+    moved = ((m.joints(x + step) - m.joints(x)) ** 2).sum(-1).mean(-1)           # (2,)
+    quad = torch.einsum("bi,bij,bj->b", d, W, d) - (1e-6 * wl * d * d).sum(-1)
+    assert torch.allclose(quad, moved, rtol=1e-3)
+    roll = int(torch.nonzero(torch.tensor([n == "r_wrist_flex" for n in L.names])[free]))
+    assert torch.allclose(W[:, roll, roll], 1e-6 * wl[roll].expand(2))
+    knee = int(torch.nonzero(torch.tensor([n == "r_knee_flex" for n in L.names])[free]))
+    assert bool((W[:, knee, knee] > 100 * W[:, roll, roll]).all())
+
 def test_prune_keeps_best_and_skips_duplicates():
     x = torch.tensor([[0.0, 0], [0.01, 0], [1.0, 0], [2.0, 0], [2.001, 0]])
     c = torch.tensor([0.1, 0.05, 0.3, 0.2, 0.25])
     keep = prune(x, c, 3, torch.ones(2), 0.5)
     assert keep.tolist() == [1, 3, 2]                                # 0 and 4 are near-duplicates
     assert prune(x, c, 10, torch.ones(2), 0.5).numel() == 3
+    # rows apart in x whose points (say, their 3D joints) coincide are duplicates too
+    pts = torch.tensor([[[0.0, 0, 0]], [[0.0, 0, 0]], [[1.0, 0, 0]], [[0.005, 0, 0]], [[2.0, 0, 0]]])
+    assert prune(x, c, 10, torch.ones(2), 0.5, points=pts, min_point_separation=0.02).tolist() == [1, 4, 2]
+    assert prune(x, c, 10, torch.ones(2), 0.5, points=pts, min_point_separation=0.0).numel() == 3
 
 
 def test_depth_flips_keep_the_image():
@@ -106,6 +153,12 @@ def test_tracker_with_jumps_runs_within_bounds(body_seq):
     assert b.extra["samples"] > a.extra["samples"]                  # the flips joined the samples
     assert bool(((b.next_pool >= L.lower) & (b.next_pool <= L.upper)).all())
     assert torch.isfinite(b.next_cost).all() and len(b.next_pool) == 3
+    # the joints' metric for the sampled directions: σ's in metres, capped, within the bounds
+    jm = MultipleHypothesisTracker(m, seq.camera, MHTConfig(hypotheses=3, directions=2, iterations=2,
+                                                            sample_metric="joints", max_joint_sigma=0.05))
+    c = jm.step(x0.expand(3, -1).clone(), feats)
+    assert c.sigmas.shape == (3, 2) and bool((c.sigmas > 0).all()) and bool((c.sigmas <= 0.05 + 1e-6).all())
+    assert bool(((c.next_pool >= L.lower) & (c.next_pool <= L.upper)).all()) and torch.isfinite(c.next_cost).all()
 
 
 def test_flow_refinement_reaches_dis(body_seq):
@@ -203,6 +256,7 @@ def test_track_and_evaluate_cli(body_seq, tmp_path):
     assert (res["settings"]["flow_preset"], res["settings"]["flow_refinement"]) == ("medium", 0)   # a body's flow
     assert res["settings"]["k_occ"] == OCCLUSION_DEFAULTS["human"]                                   # a body's eq. 5 k
     assert res["settings"]["sigma_flow"] == FLOW_SIGMA_DEFAULTS["human"] == 3.0                      # and flow σ
+    assert (res["settings"]["sample_metric"], res["settings"]["min_joint_separation"]) == ("joints", 0.02)  # and pool
     assert (res["settings"]["upright_sigma"], res["settings"]["track_upright_sigma"]) == (BODY_UPRIGHT_SIGMA, 0.0)
     assert ov.is_file() and ov.stat().st_size > 1000
     r = subprocess.run([sys.executable, "-m", "torchtrack", "evaluate", str(out), str(body_seq / "gt.json"),
@@ -467,7 +521,8 @@ def test_arm_initialisation_takes_the_torso_from_the_clicks(body_seq):
 def test_track_arm_from_body_clicks_cli(body_seq, tmp_path):
     """`track --model arm` on a sequence whose init.json clicks the whole body: follows the right
     arm (the other clicks place its torso), with the arm's rest pull, eq. 5's k and flow σ recorded
-    in the settings; a bad --pose-sigma, --k-occ or --sigma-flow is one clear error and no result."""
+    in the settings; a bad --pose-sigma, --k-occ, --sigma-flow or --min-joint-separation is one clear
+    error and no result."""
     out = tmp_path / "arm.json"
     r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(body_seq), "--out", str(out), "--model", "arm",
                         "--frames", "0:3", "--quiet"], capture_output=True, text=True)
@@ -476,6 +531,7 @@ def test_track_arm_from_body_clicks_cli(body_seq, tmp_path):
     assert res["joints"] == ["r_shoulder", "r_elbow", "r_wrist"] and res["settings"]["pose_sigma"] == 0.3
     assert res["settings"]["k_occ"] == OCCLUSION_DEFAULTS["arm"]
     assert res["settings"]["sigma_flow"] == FLOW_SIGMA_DEFAULTS["arm"] == 9.0
+    assert (res["settings"]["sample_metric"], res["settings"]["min_joint_separation"]) == ("layout", 0.0)
     gt = json.loads((body_seq / "gt.json").read_text())
     g2 = np.array(gt["joints2d"])[:2][:, [gt["joints"].index(n) for n in res["joints"]]]
     assert np.linalg.norm(np.array(res["joints2d"])[:2] - g2, axis=-1).mean() < 3.0   # (this 6-frame copy moves fast after)
@@ -489,6 +545,9 @@ def test_track_arm_from_body_clicks_cli(body_seq, tmp_path):
     r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(body_seq), "--out", str(bad), "--model", "arm",
                         "--sigma-flow", "0", "--quiet"], capture_output=True, text=True)
     assert r.returncode == 2 and "--sigma-flow" in r.stderr and "Traceback" not in r.stderr and not bad.exists()
+    r = subprocess.run([sys.executable, "-m", "torchtrack", "track", str(body_seq), "--out", str(bad), "--model", "arm",
+                        "--min-joint-separation", "-0.01", "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--min-joint-separation" in r.stderr and "Traceback" not in r.stderr and not bad.exists()
 
 
 def test_tracking_does_not_depend_on_the_world_convention(body_seq, tmp_path):

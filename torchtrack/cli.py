@@ -225,7 +225,8 @@ def cmd_track(args) -> int:
                          diffusion=args.diffusion, samples=args.samples, css_scale=args.css_scale,
                          flow_preset=args.flow_preset, flow_refinement=args.flow_refinement, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps, pose_sigma=args.pose_sigma, k_occ=args.k_occ, sigma_flow=args.sigma_flow, upright_sigma=args.upright_sigma, track_upright_sigma=args.track_upright_sigma, colour_edges=args.colour_edges,
                          proportions=_proportions(args.proportions), proportions_source=args.proportions,
-                         pf_start=args.pf_start, max_size=args.max_size, size_prior=args.size_prior)
+                         pf_start=args.pf_start, max_size=args.max_size, size_prior=args.size_prior,
+                         sample_metric=args.sample_metric, min_joint_separation=args.min_joint_separation)
     write_result(res, args.out)
     t = res["time_per_frame"]
     print(json.dumps({"result": str(args.out), "model": res["model"], "frames": len(t),
@@ -430,6 +431,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jumps", type=int, default=0,
                    help="mht: the best this many hypotheses also get their limbs' depth flips as samples each frame "
                         "(kinematic jumps; 0: none, the paper)")
+    p.add_argument("--sample-metric", choices=("layout", "joints"), default=None,
+                   help="mht: the metric W of the eigenproblem whose most uncertain directions are sampled: "
+                        "layout (the parameter metric, the paper; an arm's default) or joints (the 3D joints' motion; "
+                        "a body's default)")
+    p.add_argument("--min-joint-separation", type=float, default=None,
+                   help="mht: pruning also drops samples whose 3D joints lie within this many metres (RMS) "
+                        "of a kept hypothesis' (default 0.02 for a body, 0 for an arm; 0: off, the paper)")
     p.add_argument("--memory", type=float, default=0.0,
                    help="lambda: estimate = least discounted cost along a hypothesis' lineage (0: the paper)")
     p.add_argument("--k-occ", type=float, default=None,

@@ -13,6 +13,12 @@ Per frame, for the pool of k hypotheses (all tensors (k, ...), no Python loop ov
 5. ``Prune``: the k best, greedily, skipping any sample within ``min_separation`` (metric units)
    of one already kept, so the pool does not fill with near-duplicates.
 
+Beyond the paper (``sample_metric="joints"``, ``min_joint_separation``; a body's defaults in
+``torchtrack.track.run``): W is the motion of the body's 3D joints (``joint_metric``), so that
+the sampled directions are those that move the joints most per unit of cost (a limb's depth
+flip) rather than those that move no joint (a hand's flex), and pruning also skips samples whose
+joints lie within ``min_joint_separation`` of a kept hypothesis'.
+
 The frame's estimate is the best optimised hypothesis. Beyond the paper (which has no motion
 model), the pool is moved by a constant-velocity prediction before it is optimised
 (``velocity``; 0 turns it off): each hypothesis by the motion of the one it was drawn from
@@ -50,6 +56,11 @@ class MHTConfig:
                                  # its lineage (0: of least cost on this frame, as the paper)
     jumps: int = 0               # the best this many optimised hypotheses also get their limbs'
                                  # depth flips as samples (``torchtrack.track.jumps``; 0: none, as the paper)
+    sample_metric: str = "layout"  # W of the eigenproblem: ``layout`` (the parameter metric, as the
+                                 # paper) or ``joints`` (the motion of the 3D joints, ``joint_metric``)
+    max_joint_sigma: float = 0.1  # with ``joints``: cap on σ_j (metres of RMS joint motion)
+    min_joint_separation: float = 0.0  # pruning also skips samples whose 3D joints lie within this
+                                 # (metres, RMS over the joints) of a kept one's (0: off, the paper)
 
 
 @dataclass
@@ -66,20 +77,45 @@ class FrameResult:
 
 
 def uncertain_directions(H: torch.Tensor, metric: torch.Tensor, ns: int):
-    """Generalised eigen-decomposition ``H v = λ W v`` with diagonal W (Fig. 4).
+    """Generalised eigen-decomposition ``H v = λ W v`` (Fig. 4).
 
     Args:
-        H: (B, F, F) symmetric PSD Hessians. metric: (F,) the diagonal of W. ns: directions wanted.
+        H: (B, F, F) symmetric PSD Hessians. metric: W, either (F,) its diagonal or (B, F, F)
+            symmetric positive definite matrices (``joint_metric``). ns: directions wanted.
 
     Returns:
         λ (B, ns) ascending (most uncertain first) and v (B, ns, F), W-orthonormal directions.
     """
+    ns = min(ns, H.shape[-1])
+    if metric.dim() == 3:                        # W = C Cᵀ: eigh of C⁻¹ H C⁻ᵀ, v = C⁻ᵀ u
+        C = torch.linalg.cholesky(0.5 * (metric + metric.transpose(1, 2)))
+        Y = torch.linalg.solve_triangular(C, H, upper=False)                       # C⁻¹ H
+        A = torch.linalg.solve_triangular(C, Y.transpose(1, 2), upper=False)       # C⁻¹ H C⁻ᵀ
+        lam, U = torch.linalg.eigh(0.5 * (A + A.transpose(1, 2)))
+        V = torch.linalg.solve_triangular(C.transpose(1, 2), U[:, :, :ns], upper=True)
+        return lam[:, :ns], V.transpose(1, 2)
     s = metric.rsqrt()
     Hn = H * s[None, :, None] * s[None, None, :]
     Hn = 0.5 * (Hn + Hn.transpose(1, 2))
     lam, U = torch.linalg.eigh(Hn)                                   # ascending
-    ns = min(ns, H.shape[-1])
     return lam[:, :ns], (U[:, :, :ns] * s[None, :, None]).transpose(1, 2)
+
+
+def joint_metric(model, x: torch.Tensor, free: torch.Tensor, layout_metric: torch.Tensor,
+                 floor: float = 1e-6) -> torch.Tensor:
+    """(B, F, F) a metric on the free columns from the motion of the body's 3D joints (beyond the
+    paper): ``W = JᵀJ / J_n + floor · diag(layout_metric)``, J (B, 3 J_n, F) the Jacobian of the
+    model's J_n joint positions (metres) at x (B, D). A step δ then has ``δᵀWδ`` ≈ the mean squared
+    displacement of the joints, so that the eigenproblem's most uncertain directions are those that
+    move the joints most per unit of cost (a limb's depth flip), not those that move no joint at
+    all (a forearm's roll about its own axis, a hand's flex), which the layout's flat metric
+    ranks alike. The floor (in units of the layout metric) keeps W positive definite."""
+    from ..ik import _joint_jacobian
+    _, J = _joint_jacobian(model, x, list(range(len(model.joint_names))))    # (B, J_n, 3, D)
+    fidx = torch.nonzero(free.to(x.device)).squeeze(1)
+    Jf = J.index_select(-1, fidx).reshape(x.shape[0], -1, fidx.numel())
+    W = Jf.transpose(1, 2) @ Jf / J.shape[1]
+    return W + torch.diag_embed(floor * layout_metric.to(W)).expand_as(W)
 
 
 def dynamics_precision(metric: torch.Tensor, free: torch.Tensor, sigma: float, n_nodes: int):
@@ -91,14 +127,21 @@ def dynamics_precision(metric: torch.Tensor, free: torch.Tensor, sigma: float, n
 
 
 def prune(x: torch.Tensor, cost: torch.Tensor, k: int, metric: torch.Tensor, min_separation: float,
-          periodic: torch.Tensor | None = None):
+          periodic: torch.Tensor | None = None, points: torch.Tensor | None = None,
+          min_point_separation: float = 0.0):
     """The k lowest-cost rows of x (S, D), skipping rows closer than ``min_separation`` in the
     metric to a row already kept. ``periodic`` (D,) bool: angles compared modulo 2π (the root's
-    heading: x and x + 2π are one pose). Returns the kept indices (≤ k), in cost order."""
+    heading: x and x + 2π are one pose). ``points`` (S, P, 3), e.g. each row's 3D joints: a row
+    whose points lie within ``min_point_separation`` (RMS over the P points) of a kept row's is a
+    duplicate too. Returns the kept indices (≤ k), in cost order."""
     order = torch.argsort(torch.where(torch.isfinite(cost), cost, torch.full_like(cost, float("inf"))))
     xs = x[order]
     d2 = (wrap_periodic(xs.unsqueeze(1) - xs.unsqueeze(0), periodic) ** 2 * metric).sum(-1)   # (S, S)
     close = d2 < min_separation ** 2
+    if points is not None and min_point_separation > 0:
+        ps = points[order]
+        p2 = ((ps.unsqueeze(1) - ps.unsqueeze(0)) ** 2).sum(-1).mean(-1)                      # (S, S)
+        close = close | (p2 < min_point_separation ** 2)
     keep = torch.zeros(len(order), dtype=torch.bool, device=x.device)
     blocked = torch.zeros_like(keep)
     # a greedy pass over at most S candidates (S = k (1 + 2 ns pf), a few dozen): the loop is over
@@ -178,8 +221,16 @@ class MultipleHypothesisTracker:
                                {"evaluations": obj.evaluations, "next_score": acc.clone(),
                                 "parent": torch.arange(x.shape[0], device=x.device)})
         n_nodes = m.n_nodes
-        lam, V = uncertain_directions(res.H * n_nodes, self.wf, ns)        # Hessian of the total cost
-        sig = lam.clamp_min(1e-12).rsqrt().clamp(max=cfg.max_sigma)      # (k, ns)
+        if cfg.sample_metric == "joints":
+            Wj = joint_metric(m, x, self.free, self.wf)
+            lam, V = uncertain_directions(res.H * n_nodes, Wj, ns)         # Hessian of the total cost
+            sig = lam.clamp_min(1e-12).rsqrt().clamp(max=cfg.max_joint_sigma)   # (k, ns) metres
+            # and no step longer than max_sigma in the layout metric
+            step = sig * ((V * V * self.wf).sum(-1)).sqrt()
+            sig = sig * (cfg.max_sigma / step.clamp_min(1e-12)).clamp(max=1.0)
+        else:
+            lam, V = uncertain_directions(res.H * n_nodes, self.wf, ns)    # Hessian of the total cost
+            sig = lam.clamp_min(1e-12).rsqrt().clamp(max=cfg.max_sigma)  # (k, ns)
         p = torch.cat([torch.arange(-cfg.factor, 0), torch.arange(1, cfg.factor + 1)]).to(x)   # (2 pf,)
         steps = (p.view(1, 1, -1, 1) * sig.unsqueeze(-1).unsqueeze(-1) * V.unsqueeze(2))      # (k, ns, 2pf, F)
         samples = x.unsqueeze(1).unsqueeze(1).expand(-1, steps.shape[1], steps.shape[2], -1).clone()
@@ -195,7 +246,9 @@ class MultipleHypothesisTracker:
             samples, parent = torch.cat([samples, jx]), torch.cat([parent, top[jp]])
         samples = torch.maximum(torch.minimum(samples, self.upper), self.lower)
         scores = obj.edge_cost(samples)
-        keep = prune(samples, scores, cfg.hypotheses, self.metric, cfg.min_separation, m.layout.periodic)
+        pts = m.joints(samples) if cfg.min_joint_separation > 0 else None
+        keep = prune(samples, scores, cfg.hypotheses, self.metric, cfg.min_separation, m.layout.periodic,
+                     pts, cfg.min_joint_separation)
         # the pose whose image points the flow term moves on to the next frame: a sample's optimum,
         # but a jump's own pose (its nodes lie elsewhere on the limb than its parent's)
         prev = torch.where((keep >= n_regular).unsqueeze(-1), samples[keep], x[parent[keep]])

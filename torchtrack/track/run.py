@@ -105,6 +105,13 @@ PIPELINE_NODES = 5000
 # runs each) 76.1 ± 6.0 / 72.0 ± 1.7 mm, 5.21 / 5.14 px: the sampled hypotheses no longer wander
 # along the directions the image cannot fix.
 DYNAMICS = 1.0
+# the metric of the eigenproblem whose most uncertain directions mht samples
+# (``MHTConfig.sample_metric``; ``track --sample-metric``; ``layout`` is the paper's) and the
+# separation of the kept hypotheses' 3D joints (``MHTConfig.min_joint_separation``, metres RMS;
+# 0 is the paper's): a body samples the directions that move its joints most and keeps a pool
+# that differs in its joints (session 16, README "A pool that differs in its joints")
+SAMPLE_METRIC_DEFAULTS = {"arm": "layout", "human": "joints"}
+JOINT_SEPARATION_DEFAULTS = {"arm": 0.0, "human": 0.02}
 
 
 def paper_defaults(name: str) -> dict:
@@ -149,7 +156,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    track_upright_sigma: float | None = None,
                    pipeline: bool | None = None, colour_edges: bool = False,
                    proportions: dict | None = None, proportions_source=None,
-                   size_prior: float | None = None, sigma_flow: float | None = None) -> dict:
+                   size_prior: float | None = None, sigma_flow: float | None = None,
+                   sample_metric: str | None = None, min_joint_separation: float | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -207,7 +215,10 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--upright-sigma", upright_sigma is None or upright_sigma > 0, upright_sigma),
               ("--size-prior", size_prior is None or 0.55 <= size_prior <= 1.45, size_prior),
               ("--track-upright-sigma", track_upright_sigma is None or track_upright_sigma >= 0, track_upright_sigma),
-              ("--max-size", isinstance(max_size, int) and max_size >= 0, max_size)]
+              ("--max-size", isinstance(max_size, int) and max_size >= 0, max_size),
+              ("--sample-metric", sample_metric in (None, "layout", "joints"), sample_metric),
+              ("--min-joint-separation", min_joint_separation is None or min_joint_separation >= 0,
+               min_joint_separation)]
     for opt, ok, v in checks:
         if not ok or (isinstance(v, float) and v != v):
             raise InputError(f"invalid value {v!r}", None, opt)
@@ -266,7 +277,10 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     init_cfg = InitConfig(upright_sigma=upright_sigma, hold_proportions=proportions is not None, size=size_prior)
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
-                    dynamics=dynamics, memory=memory, jumps=jumps)
+                    dynamics=dynamics, memory=memory, jumps=jumps,
+                    sample_metric=sample_metric or SAMPLE_METRIC_DEFAULTS[kind],
+                    min_joint_separation=float(JOINT_SEPARATION_DEFAULTS[kind] if min_joint_separation is None
+                                               else min_joint_separation))
     if method == "single":
         cfg.hypotheses = 1
     particle = method in ("condensation", "apf")
@@ -295,6 +309,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "track_upright_sigma": cost.upright_sigma,
                         "flow_preset": flow_preset, "flow_refinement": flow_refinement,
                         "colour_edges": bool(colour_edges), "dynamics": dynamics, "memory": memory, "jumps": jumps,
+                        "sample_metric": cfg.sample_metric, "min_joint_separation": cfg.min_joint_separation,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
                         "proportions": None if proportions is None else dict(proportions),
