@@ -125,6 +125,8 @@ def test_filters_on_the_body(body_seq, method, kw):
         assert torch.isfinite(x).all()
         assert torch.all(x >= L.lower - 1e-5) and torch.all(x <= L.upper + 1e-5)
     e = res["evaluations_per_frame"]
+    if method in ("condensation", "apf"):                       # mht's sampling settings are not theirs
+        assert not {"directions", "factor", "sample_metric", "min_joint_separation"} & set(res["settings"])
     if method == "condensation":
         assert all(v == 61 for v in e)                          # N particles + the estimate
     if method == "apf":

@@ -319,8 +319,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     if particle:
         out["settings"].update(particles=pcfg.particles, layers=layers if method == "apf" else 1,
                                survival=survival, diffusion=diffusion, velocity=0.0, start=pf_start)
-        out["settings"].pop("directions")
-        out["settings"].pop("factor")
+        for key in ("directions", "factor", "sample_metric", "min_joint_separation"):   # mht's alone
+            out["settings"].pop(key)
     out["evaluations_per_frame"] = []
     writer = None
     pool, prev_pool, last, velocity, pool_score = None, None, None, None, None
