@@ -154,11 +154,22 @@ def test_tracker_with_jumps_runs_within_bounds(body_seq):
     assert bool(((b.next_pool >= L.lower) & (b.next_pool <= L.upper)).all())
     assert torch.isfinite(b.next_cost).all() and len(b.next_pool) == 3
     # the joints' metric for the sampled directions: σ's in metres, capped, within the bounds
-    jm = MultipleHypothesisTracker(m, seq.camera, MHTConfig(hypotheses=3, directions=2, iterations=2,
-                                                            sample_metric="joints", max_joint_sigma=0.05))
-    c = jm.step(x0.expand(3, -1).clone(), feats)
+    def joints_step(sep):
+        cfg = MHTConfig(hypotheses=3, directions=2, iterations=2, sample_metric="joints", max_joint_sigma=0.05,
+                        min_joint_separation=sep)
+        return MultipleHypothesisTracker(m, seq.camera, cfg).step(x0.expand(3, -1).clone(), feats)
+    c = joints_step(0.005)
     assert c.sigmas.shape == (3, 2) and bool((c.sigmas > 0).all()) and bool((c.sigmas <= 0.05 + 1e-6).all())
     assert bool(((c.next_pool >= L.lower) & (c.next_pool <= L.upper)).all()) and torch.isfinite(c.next_cost).all()
+    # the kept pool differs in its joints: every pair at least the separation (RMS) apart; three
+    # equal starts optimise to one pose, so the others are samples at ±σ where σ exceeds it
+    j = m.joints(c.next_pool)
+    rms = ((j.unsqueeze(0) - j.unsqueeze(1)) ** 2).sum(-1).mean(-1).sqrt()
+    assert len(c.next_pool) >= 2 and bool((rms + torch.eye(len(j)) >= 0.005).all())
+    # this frame pins the joints to within 2 cm (every σ below it): at a 2 cm separation every
+    # sample is a duplicate of the optimum, and the pool is that one pose
+    assert bool((c.sigmas < 0.02).all())
+    assert len(joints_step(0.02).next_pool) == 1
 
 
 def test_flow_refinement_reaches_dis(body_seq):
