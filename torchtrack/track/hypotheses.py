@@ -221,16 +221,13 @@ class MultipleHypothesisTracker:
                                {"evaluations": obj.evaluations, "next_score": acc.clone(),
                                 "parent": torch.arange(x.shape[0], device=x.device)})
         n_nodes = m.n_nodes
-        if cfg.sample_metric == "joints":
-            Wj = joint_metric(m, x, self.free, self.wf)
-            lam, V = uncertain_directions(res.H * n_nodes, Wj, ns)         # Hessian of the total cost
-            sig = lam.clamp_min(1e-12).rsqrt().clamp(max=cfg.max_joint_sigma)   # (k, ns) metres
-            # and no step longer than max_sigma in the layout metric
+        joints = cfg.sample_metric == "joints"
+        W = joint_metric(m, x, self.free, self.wf) if joints else self.wf
+        lam, V = uncertain_directions(res.H * n_nodes, W, ns)                # Hessian of the total cost
+        sig = lam.clamp_min(1e-12).rsqrt().clamp(max=cfg.max_joint_sigma if joints else cfg.max_sigma)  # (k, ns)
+        if joints:                               # σ in metres; and no step over max_sigma in the layout metric
             step = sig * ((V * V * self.wf).sum(-1)).sqrt()
             sig = sig * (cfg.max_sigma / step.clamp_min(1e-12)).clamp(max=1.0)
-        else:
-            lam, V = uncertain_directions(res.H * n_nodes, self.wf, ns)    # Hessian of the total cost
-            sig = lam.clamp_min(1e-12).rsqrt().clamp(max=cfg.max_sigma)  # (k, ns)
         p = torch.cat([torch.arange(-cfg.factor, 0), torch.arange(1, cfg.factor + 1)]).to(x)   # (2 pf,)
         steps = (p.view(1, 1, -1, 1) * sig.unsqueeze(-1).unsqueeze(-1) * V.unsqueeze(2))      # (k, ns, 2pf, F)
         samples = x.unsqueeze(1).unsqueeze(1).expand(-1, steps.shape[1], steps.shape[2], -1).clone()
