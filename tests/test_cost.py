@@ -174,6 +174,22 @@ def test_colour_edges_match_the_structure_tensor():
     assert float(fc.gy[30].abs().max()) < 1e-6
 
 
+def test_sobel_matches_kornia():
+    """The separable Sobel (image.sobel) gives kornia's normalised 3×3 Sobel maps, border
+    included, for one grey image and a batch of channels; and the exact derivative of a ramp."""
+    import kornia
+    from torchtrack.image import sobel
+    g = torch.Generator().manual_seed(0)
+    for shape in ((1, 1, 37, 53), (2, 3, 20, 31)):
+        img = torch.rand(shape, generator=g)
+        want = kornia.filters.spatial_gradient(img, mode="sobel", normalized=True)
+        got = sobel(img)
+        assert got.shape == want.shape and torch.allclose(got, want, atol=1e-6), (got - want).abs().max()
+    v, u = torch.meshgrid(torch.arange(20.0), torch.arange(30.0), indexing="ij")
+    gr = sobel(0.3 * u - 0.7 * v)[..., 1:-1, 1:-1]
+    assert torch.allclose(gr[0], torch.tensor(0.3)) and torch.allclose(gr[1], torch.tensor(-0.7))
+
+
 def test_features_without_flow():
     img = procedural_background(160, 120, 2)
     f = compute_features(img)

@@ -1,6 +1,7 @@
 """Frame descriptors (§3.2): everything the cost reads from the pixels, computed once per frame.
 
-* grey image smoothed with a Gaussian (kornia), Sobel gradient, its magnitude and orientation;
+* grey image smoothed with a Gaussian (kornia), Sobel gradient (kornia's, computed separably:
+  ``sobel``), its magnitude and orientation;
 * dense optical flow between the previous and this frame, forward and backward (OpenCV DIS);
 * an outlier map from forward-backward inconsistency;
 * a motion-boundary map from flow discontinuities and the outlier map, smoothed (Fig. 2).
@@ -63,6 +64,20 @@ class FeatureConfig:
 def _kernel(sigma: float) -> int:
     """Odd Gaussian kernel size covering ±2.5σ."""
     return 2 * int(np.ceil(2.5 * sigma)) + 1
+
+
+def sobel(img: torch.Tensor) -> torch.Tensor:
+    """Normalised Sobel derivatives (gx, gy) of ``img`` (..., H, W) → (..., 2, H, W), replicate
+    border: ``kornia.filters.spatial_gradient(img, mode="sobel", normalized=True)`` computed
+    separably, [1, 0, −1]-difference × [1, 2, 1]-smoothing over 8, which gives the same maps
+    (to float rounding, tested) in a third of the time of kornia's 3×3 convolution on a CPU
+    (1.2 against 3.8 ms at 640×480, session 17)."""
+    p = F.pad(img.reshape(-1, 1, *img.shape[-2:]), (1, 1, 1, 1), mode="replicate")[:, 0]   # (N, H+2, W+2)
+    dx = p[..., :, 2:] - p[..., :, :-2]                                   # (N, H+2, W)
+    sx = p[..., :, 2:] + p[..., :, :-2] + 2 * p[..., :, 1:-1]
+    gx = (dx[..., :-2, :] + dx[..., 2:, :] + 2 * dx[..., 1:-1, :]) * 0.125
+    gy = (sx[..., 2:, :] - sx[..., :-2, :]) * 0.125
+    return torch.stack([gx, gy], 1).reshape(*img.shape[:-2], 2, *img.shape[-2:])
 
 
 def to_grey(image: np.ndarray) -> np.ndarray:
@@ -255,7 +270,7 @@ def _colour_gradient(image: np.ndarray, cfg: FeatureConfig, kw: dict, k: int):
     across an edge's profile does not cancel."""
     c = torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1))).to(**kw)[None] * (1 / 255)
     c = kornia.filters.gaussian_blur2d(c, (k, k), (cfg.sigma, cfg.sigma))
-    g = kornia.filters.spatial_gradient(c, mode="sobel", normalized=True)[0]       # (3, 2, H, W)
+    g = sobel(c)[0]                                                              # (3, 2, H, W)
     gx, gy = g[:, 0], g[:, 1]
     sxx, syy, sxy = (gx * gx).sum(0), (gy * gy).sum(0), (gx * gy).sum(0)
     half = 0.5 * (sxx - syy)
@@ -287,7 +302,7 @@ def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
     if cfg.colour_edges and image.ndim == 3 and image.shape[2] == 3:
         gx, gy = _colour_gradient(image, cfg, kw, k)
     else:
-        grad = kornia.filters.spatial_gradient(smooth, mode="sobel", normalized=True)[0, 0]   # (2, H, W)
+        grad = sobel(smooth)[0, 0]                                                  # (2, H, W)
         gx, gy = grad[0], grad[1]
     mag = torch.sqrt(gx * gx + gy * gy)
     sub = mag[::4, ::4].reshape(-1)
