@@ -317,6 +317,30 @@ def test_cost_along_a_joint_is_smooth_with_minimum_at_truth(scene, joint, k_occ)
     assert float((right[:-1] - right[1:]).clamp_min(0).max()) < 0.1 * span
 
 
+def test_flow_only_cost_and_fit(scene):
+    """``flow_only``: the flow and prior terms of the full cost, nothing else; the bounded optimiser
+    on it moves the previous pose's image points along the observed flow, towards the rendered
+    pose's (the flow between the two rendered frames)."""
+    from torchtrack.optim import BodyProblem, OptimOptions, minimize
+    m, cam, f, xp, x = scene
+    obj = Objective(m, cam, f, x_prev=xp[None])
+    L = m.layout
+    full, fo = obj.evaluate(x[None]), obj.evaluate(x[None], flow_only=True)
+    assert set(fo.terms) == {"flow", "prior"} and fo.edge.rows is None
+    assert torch.allclose(fo.cost, full.terms["flow"] + full.terms["prior"], atol=1e-7)
+    with pytest.raises(ValueError):
+        obj.evaluate(x[None], edge_only=True, flow_only=True)
+    res = minimize(BodyProblem(obj, flow_only=True), xp[None], L.lower, L.upper, L.metric(), L.mask("x_a"),
+                   OptimOptions(max_iter=6))
+    assert float(res.cost[0]) < float(obj.evaluate(xp[None], flow_only=True).cost[0])
+    assert bool(((res.x >= L.lower - 1e-6) & (res.x <= L.upper + 1e-6)).all())
+    uv = lambda p: cam.project(m(p).nodes)[0][0]  # noqa: E731
+    truth = uv(x[None])
+    before = (uv(xp[None]) - truth).norm(dim=-1).mean()
+    after = (uv(res.x) - truth).norm(dim=-1).mean()
+    assert float(after) < 0.5 * float(before), (float(before), float(after))
+
+
 def test_batch_edge_only_and_terms(scene):
     m, cam, f, xp, x = scene
     obj = Objective(m, cam, f, x_prev=xp[None])

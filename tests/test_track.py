@@ -172,6 +172,38 @@ def test_tracker_with_jumps_runs_within_bounds(body_seq):
     assert len(joints_step(0.02).next_pool) == 1
 
 
+def test_flow_proposal_replaces_the_last_row(body_seq):
+    """``flow_proposal``: the pool's last row is the first row fitted to the flow alone; the
+    result says where each row came from (``source``), carry predicts it by its own motion from
+    that row's start, and the pool stays within the bounds."""
+    from torchtrack.data.sequence import Sequence
+    from torchtrack.image import compute_features
+    from torchtrack.track import MHTConfig, MultipleHypothesisTracker
+    from torchtrack.track.hypotheses import carry
+    seq = Sequence(body_seq)
+    m = BodyModel("human")
+    L = m.layout
+    poses = json.loads((body_seq / "poses.json").read_text())
+    x0 = L.vector(batch=1, dtype=m.dtype)
+    xa = L.mask("x_a")
+    x0[:, xa] = torch.tensor(poses["poses"][1], dtype=m.dtype)[xa]
+    g = torch.Generator().manual_seed(1)
+    start = L.clamp(x0 + 0.03 * torch.randn(3, L.dim, generator=g, dtype=m.dtype) * xa)
+    feats = compute_features(seq.frame(2), seq.frame(1))
+    cfg = MHTConfig(hypotheses=3, directions=1, iterations=2, velocity=0, flow_proposal=2)
+    r = MultipleHypothesisTracker(m, seq.camera, cfg).step(start.clone(), feats, prev_pool=start.clone())
+    assert r.extra["source"].tolist() == [0, 1, 0] and len(r.x) == 3
+    assert not torch.allclose(r.x[2], r.x[0])                       # the proposal optimised to its own pose
+    pool, prev, vel = carry(L, r, start)
+    own = L.difference(r.x, start[r.extra["source"]])
+    assert torch.allclose(vel, own[r.extra["parent"]])
+    assert bool(((pool >= L.lower - 1e-6) & (pool <= L.upper + 1e-6)).all())
+    plain = MultipleHypothesisTracker(m, seq.camera, MHTConfig(hypotheses=3, directions=1, iterations=2, velocity=0))
+    assert "source" not in plain.step(start.clone(), feats, prev_pool=start.clone()).extra
+    # without a previous pose (the first frame) there is no flow to fit: no proposal
+    assert "source" not in MultipleHypothesisTracker(m, seq.camera, cfg).step(start.clone(), feats).extra
+
+
 def test_flow_refinement_reaches_dis(body_seq):
     """``flow_refinement`` sets DIS's variational refinement: 0 leaves the medium preset's patch
     flow unsmoothed (a different field), None keeps the preset's own (the same field as before)."""

@@ -310,8 +310,8 @@ class BodyProblem:
 
     autograd_free = True                       # analytic derivatives: ``minimize`` runs it in inference mode
 
-    def __init__(self, objective, edge_only: bool = False):
-        self.obj, self.edge_only = objective, edge_only
+    def __init__(self, objective, edge_only: bool = False, flow_only: bool = False):
+        self.obj, self.edge_only, self.flow_only = objective, edge_only, flow_only
         self._fidx = None                      # (free mask, its version, its index), made once
 
     def _free_index(self, free: torch.Tensor, device) -> torch.Tensor:
@@ -321,11 +321,11 @@ class BodyProblem:
         return c[2]
 
     def cost(self, x):
-        return self.obj(x, edge_only=self.edge_only)
+        return self.obj.evaluate(x, edge_only=self.edge_only, flow_only=self.flow_only).cost
 
     def linearize(self, x, free):
         obj, cfg = self.obj, self.obj.cfg
-        res = obj.evaluate(x, edge_only=self.edge_only, linearize=True, cols=free)
+        res = obj.evaluate(x, edge_only=self.edge_only, linearize=True, cols=free, flow_only=self.flow_only)
         B, F, N = x.shape[0], int(free.sum()), res.n_nodes
         g = x.new_zeros(B, F)
         H = x.new_zeros(B, F, F)

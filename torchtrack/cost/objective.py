@@ -28,7 +28,9 @@ For a pool x: (B, D), with N model nodes per hypothesis:
 * **prior** f_p: a soft box keeping x_i and x_d inside their prior intervals,
   ``½ w_p Σ ((x − hi)₊² + (lo − x)₊²) / scale²``, plus an optional Gaussian ``½ (x − μ)ᵀ P (x − μ)``.
 
-``edge_only=True`` drops the flow term, for scoring sampled hypotheses (§4.2). With
+``edge_only=True`` drops the flow term, for scoring sampled hypotheses (§4.2); ``flow_only=True``
+keeps only the flow term and the prior (the motion the flow observed, for the tracker's flow
+proposal, ``MHTConfig.flow_proposal``). With
 ``linearize=True`` the result also holds the residual blocks, their coefficients and Jacobians,
 which the optimiser turns into g and H (eqs. 8–10).
 """
@@ -246,9 +248,13 @@ class Objective:
         return self.evaluate(x, edge_only=True).cost
 
     def evaluate(self, x: torch.Tensor, edge_only: bool = False, linearize: bool = False,
-                 cols: torch.Tensor | None = None) -> CostResult:
+                 cols: torch.Tensor | None = None, flow_only: bool = False) -> CostResult:
         """Cost terms of x: (B, D); with ``linearize``, residual blocks and their Jacobians
-        with respect to the columns ``cols`` (a (D,) bool mask, default all)."""
+        with respect to the columns ``cols`` (a (D,) bool mask, default all). ``flow_only``: the
+        flow term and the prior alone (no edges, no node counts; ``edge`` is then an empty
+        block: no association, no rows)."""
+        if flow_only and (edge_only or self.prev_uv is None):
+            raise ValueError("flow_only needs a previous pose and a frame with flow, and excludes edge_only")
         m, cam, cfg = self.model, self.camera, self.cfg
         x = m._check(x)
         B, N = x.shape[0], m.n_nodes
@@ -257,8 +263,32 @@ class Objective:
         uv, depth = cam.project(st.nodes)
         buried = m.inside_neighbours(x, st)
         vis = node_visibility(st.nodes, st.normals, uv, depth, m, cam, cfg.occlusion_scale, cfg.occlusion_tol, buried)
+        if flow_only:
+            terms, edge_blk = {}, EdgeBlock(None, None, None, None, None)
+        else:
+            terms, edge_blk = self._edge_terms(x, st, uv, depth, vis, linearize, cols)
 
-        # ---- edge term, on the rim points between contour nodes
+        # ---- flow term
+        flow_blk = None
+        if not edge_only and self.prev_uv is not None:
+            bj, nj = torch.nonzero(vis.interior, as_tuple=True)
+            pb = bj if self.flow_target.shape[0] == B else torch.zeros_like(bj)
+            res = self.flow_target[pb, nj] - uv[bj, nj]                             # (M, 2)
+            wf = cfg.flow_weight * self.flow_conf[pb, nj]
+            q = 0.5 * wf * self.rho_f((res * res).sum(-1), cfg.sigma_flow, cfg.nu).rho
+            terms["flow"] = x.new_zeros(B).index_add_(0, bj, q) / N
+            Jf = m.image_jacobian_rows(x, st, cam, bj, nj, cols) if linearize else None
+            flow_blk = FlowBlock(bj, nj, res, wf, Jf.combine(-Jf.M) if isinstance(Jf, RigidRows) else
+                                 (None if Jf is None else -Jf))
+        terms["prior"] = self.prior(x)
+        cost = sum(terms.values())
+        return CostResult(cost, terms, vis, edge_blk, flow_blk, N, self.rho_out, cols, st)
+
+    def _edge_terms(self, x, st, uv, depth, vis, linearize: bool, cols):
+        """The edge term, on the rim points between contour nodes, and the node-count terms
+        (back-facing, occluded, outside): (terms dict, EdgeBlock)."""
+        m, cam, cfg = self.model, self.camera, self.cfg
+        B, N = x.shape[0], m.n_nodes
         rim = rim_points(st.nodes, st.normals, uv, depth, cam, m, vis, cfg.occlusion_tol)
         b, n = rim.batch, rim.node_a
         A = cam.project_jacobian(rim.points)                                      # (K, 2, 3)
@@ -301,19 +331,4 @@ class Objective:
         nu_node = 0.5 * self.rho_out                                                  # an unmatched node's cost
         terms = {"edge": edge / N, "back": n_bf * cfg.nu_bf * nu_node / N,
                  "occluded": n_occ * cfg.k_occ * nu_node / N, "outside": n_out * nu_node / N}
-
-        # ---- flow term
-        flow_blk = None
-        if not edge_only and self.prev_uv is not None:
-            bj, nj = torch.nonzero(vis.interior, as_tuple=True)
-            pb = bj if self.flow_target.shape[0] == B else torch.zeros_like(bj)
-            res = self.flow_target[pb, nj] - uv[bj, nj]                             # (M, 2)
-            wf = cfg.flow_weight * self.flow_conf[pb, nj]
-            q = 0.5 * wf * self.rho_f((res * res).sum(-1), cfg.sigma_flow, cfg.nu).rho
-            terms["flow"] = x.new_zeros(B).index_add_(0, bj, q) / N
-            Jf = m.image_jacobian_rows(x, st, cam, bj, nj, cols) if linearize else None
-            flow_blk = FlowBlock(bj, nj, res, wf, Jf.combine(-Jf.M) if isinstance(Jf, RigidRows) else
-                                 (None if Jf is None else -Jf))
-        terms["prior"] = self.prior(x)
-        cost = sum(terms.values())
-        return CostResult(cost, terms, vis, edge_blk, flow_blk, N, self.rho_out, cols, st)
+        return terms, edge_blk

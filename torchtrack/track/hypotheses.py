@@ -61,6 +61,9 @@ class MHTConfig:
     max_joint_sigma: float = 0.1  # with ``joints``: cap on σ_j (metres of RMS joint motion)
     min_joint_separation: float = 0.0  # pruning also skips samples whose 3D joints lie within this
                                  # (metres, RMS over the joints) of a kept one's (0: off, the paper)
+    flow_proposal: int = 0       # > 0: the pool's last (worst) row is replaced, before the optimiser, by
+                                 # its first row fitted to the observed flow alone for this many
+                                 # iterations (a data-driven proposal; 0: none, as the paper)
 
 
 @dataclass
@@ -167,6 +170,8 @@ def carry(layout, result: FrameResult, start: torch.Tensor):
     lineage."""
     parent = result.extra["parent"]
     prev = result.extra["prev"] if "prev" in result.extra else result.x[parent]
+    if "source" in result.extra:                 # rows that did not come from the same row of start
+        start = start[result.extra["source"]]
     velocity = layout.difference(result.x, start)[parent]
     return layout.canonical(result.next_pool), prev, velocity
 
@@ -199,6 +204,19 @@ class MultipleHypothesisTracker:
         ``pool_score`` (k,): the pool's lineage scores (``extra["next_score"]`` of the previous
         frame), used when ``memory`` > 0."""
         cfg, m = self.cfg, self.model
+        source, fevals = None, 0
+        if cfg.flow_proposal and cfg.sample and pool.shape[0] >= 2 and prev_pool is not None and features.has_flow:
+            # a flow proposal: the first (best-scored) row moved by the observed flow alone
+            k = pool.shape[0]
+            pp = prev_pool.expand(k, -1) if prev_pool.shape[0] == 1 else prev_pool
+            fobj = Objective(m, self.camera, features, self.cost_cfg, x_prev=pp[:1])
+            fit = minimize(BodyProblem(fobj, flow_only=True), pool[:1], self.lower, self.upper, self.metric, self.free,
+                           OptimOptions(max_iter=cfg.flow_proposal))
+            source = torch.arange(k, device=pool.device)
+            source[-1] = 0
+            pool, prev_pool, fevals = torch.cat([pool[:-1], fit.x]), pp[source], fobj.evaluations
+            if pool_score is not None and pool_score.shape[0] == k:
+                pool_score = pool_score[source]
         prec = dynamics_precision(self.metric, self.free, cfg.dynamics, m.n_nodes)
         obj = Objective(m, self.camera, features, self.cost_cfg, x_prev=prev_pool,
                         prior_mean=None if prec is None else pool, prior_precision=prec)
@@ -249,7 +267,8 @@ class MultipleHypothesisTracker:
         # the pose whose image points the flow term moves on to the next frame: a sample's optimum,
         # but a jump's own pose (its nodes lie elsewhere on the limb than its parent's)
         prev = torch.where((keep >= n_regular).unsqueeze(-1), samples[keep], x[parent[keep]])
-        return FrameResult(x, cost, sig, best, samples[keep], scores[keep],
-                           {"samples": samples.shape[0], "evaluations": obj.evaluations,
-                            "next_score": acc[parent[keep]], "prev": prev,
-                            "parent": parent[keep]})
+        extra = {"samples": samples.shape[0], "evaluations": obj.evaluations + fevals,
+                 "next_score": acc[parent[keep]], "prev": prev, "parent": parent[keep]}
+        if source is not None:
+            extra["source"] = source
+        return FrameResult(x, cost, sig, best, samples[keep], scores[keep], extra)

@@ -6,7 +6,12 @@ write ``result.json`` (and an overlay video).
     {"joints": [names], "joints3d": T x J x 3 (camera coordinates, m), "joints2d": T x J x 2 (px),
      "frames": [frame indices], "model": name,
      "parameters": {"names": [...], "values": T x D},           the per-frame estimate
-     "hypotheses": [{"cost": [k], "sigmas": [k x ns], "x": [k x D]}, ...]   every frame's pool
+     "hypotheses": [{"cost": [k], "sigmas": [k x ns], "x": [k x D], "parent": [k]}, ...]
+                                                                 every frame's pool; parent[i]: the row
+                                                                 of the previous frame's x that row i
+                                                                 descends from (mht, single; null at
+                                                                 the first frame and for css and the
+                                                                 particle filters)
      "time_per_frame": [seconds, initialisation left out], "evaluations_per_frame": [hypotheses costed],
      "settings": {...}, "init": {...}, "init_seconds": s}
 
@@ -151,6 +156,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    particles: int | None = None, layers: int = 5, survival: float = 0.5, diffusion: float = 0.5,
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
                    flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float | None = None, memory: float = 0.0, jumps: int = 0,
+                   flow_proposal: int = 0,
                    pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
                    k_occ: float | None = None, upright_sigma: float | None = None,
                    track_upright_sigma: float | None = None,
@@ -277,7 +283,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     init_cfg = InitConfig(upright_sigma=upright_sigma, hold_proportions=proportions is not None, size=size_prior)
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
-                    dynamics=dynamics, memory=memory, jumps=jumps,
+                    dynamics=dynamics, memory=memory, jumps=jumps, flow_proposal=flow_proposal,
                     sample_metric=sample_metric or SAMPLE_METRIC_DEFAULTS[kind],
                     min_joint_separation=float(JOINT_SEPARATION_DEFAULTS[kind] if min_joint_separation is None
                                                else min_joint_separation))
@@ -309,6 +315,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "track_upright_sigma": cost.upright_sigma,
                         "flow_preset": flow_preset, "flow_refinement": flow_refinement,
                         "colour_edges": bool(colour_edges), "dynamics": dynamics, "memory": memory, "jumps": jumps,
+                        "flow_proposal": flow_proposal,
                         "sample_metric": cfg.sample_metric, "min_joint_separation": cfg.min_joint_separation,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
@@ -324,6 +331,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     out["evaluations_per_frame"] = []
     writer = None
     pool, prev_pool, last, velocity, pool_score = None, None, None, None, None
+    lineage = None                                # the previous frame's row each pool row descends from
     camd = cam_full.to(dtype=m.dtype)             # the output's pixels: the frames' own
     # small pools are dispatch-bound on one core: the next frame's descriptors are then computed in
     # a background thread on the other, and torch keeps to one thread (``PIPELINE_NODES``)
@@ -395,7 +403,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     out["parameters"]["values"].append(best.double().numpy().round(6).tolist())
                     out["hypotheses"].append({"cost": r.cost.double().numpy().round(6).tolist(),
                                               "sigmas": r.sigmas.double().numpy().round(5).tolist(),
-                                              "x": r.x.double().numpy().round(5).tolist()})
+                                              "x": r.x.double().numpy().round(5).tolist(), "parent": lineage})
+                    lineage = r.extra["parent"].tolist() if "parent" in r.extra else None
                     out["time_per_frame"].append(round(time.perf_counter() - t0, 4))
                     if overlay:
                         from ..viz import draw_overlay
