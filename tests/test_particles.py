@@ -121,6 +121,7 @@ def test_filters_on_the_body(body_seq, method, kw):
     assert ev["error_2d_px"] < 8, ev["error_2d_px"]
     L = BodyModel("human").layout
     for h in res["hypotheses"]:
+        assert h["parent"] is None                              # no lineages: resampled particles
         x = torch.tensor(h["x"])
         assert torch.isfinite(x).all()
         assert torch.all(x >= L.lower - 1e-5) and torch.all(x <= L.upper + 1e-5)

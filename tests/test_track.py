@@ -381,6 +381,11 @@ def test_background_descriptors_change_nothing(body_seq, tmp_path):
     assert a["settings"]["pipeline"] and not b["settings"]["pipeline"]
     assert np.array_equal(np.array(a["joints3d"]), np.array(b["joints3d"]))
     assert torch.get_num_threads() == threads
+    # every frame's rows name the row of the previous frame's pool they descend from
+    H = a["hypotheses"]
+    assert H[0]["parent"] is None
+    for prev, cur in zip(H[:-1], H[1:]):
+        assert len(cur["parent"]) == len(cur["x"]) and all(0 <= p < len(prev["x"]) for p in cur["parent"])
     seq = tmp_path / "seq"
     shutil.copytree(body_seq, seq)
     frames = sorted((seq / "frames").iterdir())
