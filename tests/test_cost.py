@@ -174,6 +174,30 @@ def test_colour_edges_match_the_structure_tensor():
     assert float(fc.gy[30].abs().max()) < 1e-6
 
 
+def test_relative_forward_backward_threshold():
+    """``fb_relative`` α: the outlier map is 1 − exp(−|d|² / (thr² + α (|w|² + |ŵ|²))) (numpy
+    here), so a fast flow with a 1.5 px round-trip error is an outlier at a fixed 1 px threshold
+    and mostly not with α = 0.01; α = 0 is the fixed threshold; and the flow term's confidence
+    at a point (``flow_consistency``) is 1 − the map there."""
+    from torchtrack.image import FeatureConfig, FrameFeatures, _inconsistency
+    H, W = 40, 60
+    a = np.zeros((H, W, 2), np.float32)
+    a[..., 0] = 10.0                                                      # this frame → previous
+    b = -a.copy()
+    b[..., 1] = 1.5                                                       # round trip off by 1.5 px
+    fixed = _inconsistency(a, b, 1.0)
+    rel = _inconsistency(a, b, 1.0, 0.01)
+    want = 1 - np.exp(-1.5 ** 2 / (1.0 + 0.01 * (100 + 100 + 1.5 ** 2)))
+    assert np.allclose(fixed[5:-5, 5:-15], 1 - np.exp(-2.25), atol=1e-5)
+    assert np.allclose(rel[5:-5, 5:-15], want, atol=1e-5) and want < 0.6 < 0.85 < 1 - np.exp(-2.25)
+    assert np.array_equal(_inconsistency(a, b, 1.0, 0.0), fixed)
+    z = torch.zeros(H, W)
+    f = FrameFeatures(z, z, z, z, torch.tensor(1.0), torch.from_numpy(rel), z, torch.from_numpy(b.copy()),
+                      torch.from_numpy(a.copy()), FeatureConfig(fb_relative=0.01))
+    _, conf = f.flow_consistency(torch.tensor([[30.0, 20.0]]))            # the previous frame's point
+    assert abs(float(conf[0]) - (1 - want)) < 1e-4
+
+
 def test_sobel_matches_kornia():
     """The separable Sobel (image.sobel) gives kornia's normalised 3×3 Sobel maps, border
     included, for one grey image and a batch of channels; and the exact derivative of a ramp."""

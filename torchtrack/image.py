@@ -35,6 +35,10 @@ class FeatureConfig:
             the smoothing that rounds off a thin fast limb's motion).
         fb_threshold: forward-backward inconsistency (pixels) at which a flow vector is an
             outlier with weight 1 − e⁻¹ ≈ 0.63 (the outlier map is 1 − exp(−(err/threshold)²)).
+        fb_relative: α of a threshold that grows with the motion, as in Sundaram, Brox & Keutzer's
+            consistency check (ECCV 2010, |w + ŵ|² < α (|w|² + |ŵ|²) + β): the outlier map is
+            1 − exp(−err² / (threshold² + α (|w|² + |ŵ|²))), w and ŵ the forward and backward
+            flow vectors compared (0: a fixed threshold).
         mb_flow_scale: flow gradient (pixels of flow per pixel) at which the flow-discontinuity
             part of the motion-boundary map reaches 0.63.
         mb_sigma: Gaussian smoothing of the motion-boundary map (pixels).
@@ -53,6 +57,7 @@ class FeatureConfig:
     flow_preset: str = "ultrafast"
     flow_refinement: int | None = None
     fb_threshold: float = 1.0
+    fb_relative: float = 0.0
     mb_flow_scale: float = 0.3
     mb_sigma: float = 3.0
     edge_quantile: float = 0.98
@@ -159,13 +164,18 @@ class FrameFeatures:
 
         Returns:
             moved (..., 2) = uv_prev + flow_fw(uv_prev), and confidence (...) in [0, 1]:
-            ``exp(−(e / fb_threshold)²)`` with e the forward-backward inconsistency
-            |flow_fw(p) + flow_bw(p + flow_fw(p))|, zero for points outside the image.
+            ``exp(−e² / s²)`` with e the forward-backward inconsistency
+            |flow_fw(p) + flow_bw(p + flow_fw(p))| and s² = fb_threshold² + fb_relative
+            (|flow_fw|² + |flow_bw|²), zero for points outside the image.
         """
         fw = self.sample(self.stack(self.FLOW_FW), uv_prev)
         moved = uv_prev + fw
         bw = self.sample(self.stack(self.FLOW_BW), moved)
-        e = (fw + bw).norm(dim=-1) / self.config.fb_threshold
+        cfg = self.config
+        s2 = cfg.fb_threshold ** 2
+        if cfg.fb_relative > 0:
+            s2 = s2 + cfg.fb_relative * ((fw * fw).sum(-1) + (bw * bw).sum(-1))
+        e = (fw + bw).norm(dim=-1) / s2.sqrt() if torch.is_tensor(s2) else (fw + bw).norm(dim=-1) / cfg.fb_threshold
         W, H = self.size
         inside = (uv_prev[..., 0] >= 0) & (uv_prev[..., 0] <= W - 1) & (uv_prev[..., 1] >= 0) & (uv_prev[..., 1] <= H - 1)
         return moved, torch.exp(-e * e) * inside
@@ -228,11 +238,17 @@ def _pixel_grid(H: int, W: int) -> np.ndarray:
     return np.stack([gx, gy], -1)
 
 
-def _inconsistency(a: np.ndarray, b: np.ndarray, threshold: float) -> np.ndarray:
-    """Soft outlier map 1 − exp(−(|a(p) + b(p + a(p))| / threshold)²) of flow a against flow b
-    (OpenCV operations throughout: each numpy temporary costs more than the arithmetic here)."""
+def _inconsistency(a: np.ndarray, b: np.ndarray, threshold: float, relative: float = 0.0) -> np.ndarray:
+    """Soft outlier map 1 − exp(−|d|² / s²) of flow a against flow b, d = a(p) + b(p + a(p)),
+    s² = threshold² + relative (|a(p)|² + |b(p + a(p))|²) (OpenCV operations throughout: each
+    numpy temporary costs more than the arithmetic here)."""
     m = cv2.add(_pixel_grid(*a.shape[:2]), a)
-    d = cv2.add(a, cv2.remap(b, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
+    bm = cv2.remap(b, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    d = cv2.add(a, bm)
+    if relative > 0:
+        s2 = cv2.add(_sum2(cv2.add(cv2.multiply(a, a, scale=relative), cv2.multiply(bm, bm, scale=relative))),
+                     threshold * threshold)
+        return cv2.subtract(1.0, cv2.exp(cv2.divide(_sum2(cv2.multiply(d, d, scale=-1.0)), s2)))
     e2 = _sum2(cv2.multiply(d, d, scale=-1.0 / (threshold * threshold)))         # −(|d| / thr)²
     return cv2.subtract(1.0, cv2.exp(e2))
 
@@ -254,7 +270,7 @@ def flow_maps(image: np.ndarray, prev: np.ndarray | None = None, config: Feature
         dis = _dis(cfg.flow_preset, cfg.flow_refinement)
         fw = dis.calc(pg, grey, None)                                             # at prev pixels
         bw = dis.calc(grey, pg, None)                                             # at this frame's pixels
-        out_cur = _inconsistency(bw, fw, cfg.fb_threshold)
+        out_cur = _inconsistency(bw, fw, cfg.fb_threshold, cfg.fb_relative)
         # (Computing the outlier and discontinuity maps themselves at half resolution is 4 ms
         # faster but doubles the drift of tracking from the true pose: scripts/track_from_truth.py.)
         out.update(flow_fw=fw, flow_bw=bw, outlier=out_cur,

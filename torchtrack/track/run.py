@@ -156,7 +156,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    particles: int | None = None, layers: int = 5, survival: float = 0.5, diffusion: float = 0.5,
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
                    flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float | None = None, memory: float = 0.0, jumps: int = 0,
-                   flow_proposal: int = 0,
+                   flow_proposal: int = 0, fb_relative: float | None = None,
                    pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
                    k_occ: float | None = None, upright_sigma: float | None = None,
                    track_upright_sigma: float | None = None,
@@ -305,7 +305,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         tracker = ParticleTracker(m, cam, method, pcfg, cost, free=free, generator=gen)
     else:
         tracker = MultipleHypothesisTracker(m, cam, cfg, cost, free=free)
-    fcfg = FeatureConfig(flow_preset=flow_preset, flow_refinement=flow_refinement, colour_edges=bool(colour_edges))
+    fcfg = FeatureConfig(flow_preset=flow_preset, flow_refinement=flow_refinement, colour_edges=bool(colour_edges),
+                         fb_relative=0.0 if fb_relative is None else fb_relative)
     out = {"model": m.name, "joints": m.joint_names, "frames": [], "joints3d": [], "joints2d": [],
            "parameters": {"names": m.layout.names, "values": []}, "hypotheses": [], "time_per_frame": [],
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
@@ -315,7 +316,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "track_upright_sigma": cost.upright_sigma,
                         "flow_preset": flow_preset, "flow_refinement": flow_refinement,
                         "colour_edges": bool(colour_edges), "dynamics": dynamics, "memory": memory, "jumps": jumps,
-                        "flow_proposal": flow_proposal,
+                        "flow_proposal": flow_proposal, "fb_relative": fcfg.fb_relative,
                         "sample_metric": cfg.sample_metric, "min_joint_separation": cfg.min_joint_separation,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
