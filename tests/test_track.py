@@ -4,6 +4,7 @@ import math
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -636,3 +637,24 @@ def test_track_resampled_reports_full_size_pixels(body_seq, tmp_path):
                         "--max-size", "-1", "--quiet"], capture_output=True, text=True)
     assert r.returncode == 2 and "--max-size" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "bad.json").exists()
+
+
+def test_lineage_choices_follow_the_parents():
+    """scripts/lineages.py's choices on a hand-made pool history: the per-frame estimate, the
+    last frame's best followed back, the least summed cost, and a fixed lag."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("lineages", Path(__file__).resolve().parents[1] / "scripts" / "lineages.py")
+    lin = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(lin)
+    H = [{"cost": [1.0, 2.0], "parent": None},
+         {"cost": [5.0, 1.0], "parent": [1, 0]},           # row 0 descends from row 1, row 1 from row 0
+         {"cost": [3.0, 0.5, 9.0], "parent": [0, 1, 1]}]
+    assert lin.choices(H, "estimate") == [0, 1, 1]
+    assert lin.choices(H, "final") == [0, 1, 1]           # frame 2 row 1 ← frame 1 row 1 ← frame 0 row 0
+    # sums: frame 1 [5 + 2, 1 + 1] = [7, 2]; frame 2 [3 + 7, 0.5 + 2, 9 + 2]: row 1, the same lineage
+    assert lin.choices(H, "sum") == [0, 1, 1]
+    H[2]["cost"] = [0.1, 0.5, 9.0]                         # now frame 2's best is row 0, from frame 1's row 0
+    assert lin.choices(H, "final") == [1, 0, 0]
+    assert lin.choices(H, "sum") == [0, 1, 1]             # 0.1 + 7 > 0.5 + 2
+    # frame t: the ancestor of frame t + 1's best (frame 1: row 1, from row 0; frame 2: row 0, from row 0)
+    assert lin.choices(H, "lag", 1) == [0, 0, 0]
