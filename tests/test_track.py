@@ -658,3 +658,29 @@ def test_lineage_choices_follow_the_parents():
     assert lin.choices(H, "sum") == [0, 1, 1]             # 0.1 + 7 > 0.5 + 2
     # frame t: the ancestor of frame t + 1's best (frame 1: row 1, from row 0; frame 2: row 0, from row 0)
     assert lin.choices(H, "lag", 1) == [0, 0, 0]
+
+
+def test_lineage_estimate(body_seq):
+    """``estimate="lineage"``: the same tracking, and an estimate that is one history: each
+    frame's chosen row is the parent of the next frame's, the last is the last frame's least
+    cost, and joints3d / parameters are those rows' (against the model's own joints); the
+    particle filters and css have no lineages and say so."""
+    from torchtrack.track.hypotheses import lineage_rows
+    from torchtrack.track.run import track_sequence
+    a = track_sequence(body_seq, frames="0:4", iterations=2, progress=False)
+    b = track_sequence(body_seq, frames="0:4", iterations=2, progress=False, estimate="lineage")
+    assert [h["x"] for h in a["hypotheses"]] == [h["x"] for h in b["hypotheses"]]
+    rows, H = b["estimate_rows"], b["hypotheses"]
+    assert rows == lineage_rows([h["cost"] for h in H], [h["parent"] for h in H])
+    assert rows[-1] == int(np.argmin(H[-1]["cost"])) and b["settings"]["estimate"] == "lineage"
+    assert all(H[t + 1]["parent"][rows[t + 1]] == rows[t] for t in range(len(rows) - 1))
+    m = BodyModel("human")
+    X = torch.tensor([H[t]["x"][i] for t, i in enumerate(rows)], dtype=m.dtype)
+    assert np.allclose(b["parameters"]["values"], X.numpy(), atol=1e-4)
+    cam = Camera.load(body_seq / "camera.json").gravity_aligned()[0]
+    assert np.allclose(b["joints3d"], cam.to_camera(m.joints(X)).numpy(), atol=1e-3)
+    assert b["estimate_cost"] == [H[t]["cost"][i] for t, i in enumerate(rows)]
+    with pytest.raises(InputError, match="lineage"):
+        track_sequence(body_seq, frames="0:2", method="css", estimate="lineage", progress=False)
+    with pytest.raises(InputError, match="--estimate"):
+        track_sequence(body_seq, frames="0:2", estimate="best", progress=False)

@@ -226,7 +226,8 @@ def cmd_track(args) -> int:
                          flow_preset=args.flow_preset, flow_refinement=args.flow_refinement, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps, pose_sigma=args.pose_sigma, k_occ=args.k_occ, sigma_flow=args.sigma_flow, upright_sigma=args.upright_sigma, track_upright_sigma=args.track_upright_sigma, colour_edges=args.colour_edges,
                          proportions=_proportions(args.proportions), proportions_source=args.proportions,
                          pf_start=args.pf_start, max_size=args.max_size, size_prior=args.size_prior,
-                         sample_metric=args.sample_metric, min_joint_separation=args.min_joint_separation)
+                         sample_metric=args.sample_metric, min_joint_separation=args.min_joint_separation,
+                         estimate=args.estimate, flow_proposal=args.flow_proposal, fb_relative=args.fb_relative)
     write_result(res, args.out)
     t = res["time_per_frame"]
     print(json.dumps({"result": str(args.out), "model": res["model"], "frames": len(t),
@@ -438,6 +439,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--min-joint-separation", type=float, default=None,
                    help="mht: pruning also drops samples whose 3D joints lie within this many metres (RMS) "
                         "of a kept hypothesis' (default 0.02 for a body, 0 for an arm; 0: off, the paper)")
+    p.add_argument("--estimate", choices=("frame", "lineage"), default="frame",
+                   help="the per-frame estimate: frame (each frame's least-cost hypothesis, the paper, online) or "
+                        "lineage (the history of the last frame's least-cost hypothesis, followed back through the "
+                        "pool's parents once every frame is tracked: offline; mht and single)")
+    p.add_argument("--flow-proposal", type=int, default=0,
+                   help="mht: the pool's last row is replaced each frame by its first fitted to the observed flow "
+                        "alone for this many iterations (0: none, the paper)")
+    p.add_argument("--fb-relative", type=float, default=None,
+                   help="alpha of a forward-backward flow threshold that grows with the motion (Sundaram et al. "
+                        "2010): 1 - exp(-e^2 / (1 + alpha (|w|^2 + |w'|^2))) (default 0: a fixed 1 px)")
     p.add_argument("--memory", type=float, default=0.0,
                    help="lambda: estimate = least discounted cost along a hypothesis' lineage (0: the paper)")
     p.add_argument("--k-occ", type=float, default=None,

@@ -176,6 +176,19 @@ def carry(layout, result: FrameResult, start: torch.Tensor):
     return layout.canonical(result.next_pool), prev, velocity
 
 
+def lineage_rows(costs, parents) -> list[int]:
+    """The rows, frame by frame, of the lineage that ends in the last frame's least-cost
+    hypothesis: costs[t] (k_t,), parents[t] (k_t,) the row of frame t − 1 each row of frame t
+    descends from (parents[0] unused). An offline estimate (``track --estimate lineage``): one
+    consistent history, chosen with the whole sequence seen, instead of each frame's least cost."""
+    i = int(torch.as_tensor(costs[-1]).argmin())
+    rows = [i]
+    for t in range(len(costs) - 1, 0, -1):
+        i = int(parents[t][i])
+        rows.append(i)
+    return rows[::-1]
+
+
 class MultipleHypothesisTracker:
     """Track a body through frames with the algorithm of Fig. 4.
 

@@ -39,6 +39,10 @@ from .initialize import InitConfig, initialize_from_clicks
 from .particles import CovarianceScaledTracker, CSSConfig, ParticleTracker, PFConfig
 
 METHODS = ("mht", "single", "css", "condensation", "apf")
+# the per-frame estimate: ``frame``, the least-cost hypothesis of each frame (Fig. 4, online);
+# ``lineage``, the history of the last frame's least-cost hypothesis, followed back through the
+# pool's parents once the sequence is tracked (offline; mht and single, whose pools have lineages)
+ESTIMATES = ("frame", "lineage")
 PAPER_DEFAULTS = {"arm": dict(hypotheses=3, directions=1, factor=1), "human": dict(hypotheses=7, directions=3, factor=1)}
 
 # the DIS flow each model kind tracks with (preset, variational refinement iterations; None: the
@@ -156,7 +160,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    particles: int | None = None, layers: int = 5, survival: float = 0.5, diffusion: float = 0.5,
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
                    flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float | None = None, memory: float = 0.0, jumps: int = 0,
-                   flow_proposal: int = 0, fb_relative: float | None = None,
+                   flow_proposal: int = 0, fb_relative: float | None = None, estimate: str = "frame",
                    pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
                    k_occ: float | None = None, upright_sigma: float | None = None,
                    track_upright_sigma: float | None = None,
@@ -212,6 +216,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--samples", samples >= 1, samples), ("--css-scale", css_scale > 0, css_scale),
               ("--dynamics", dynamics >= 0, dynamics), ("--memory", 0 <= memory < 1, memory),
               ("--iterations", iterations >= 1, iterations), ("--jumps", jumps >= 0, jumps),
+              ("--estimate", estimate in ESTIMATES, estimate), ("--flow-proposal", flow_proposal >= 0, flow_proposal),
+              ("--fb-relative", fb_relative is None or fb_relative >= 0, fb_relative),
               ("--flow-preset", flow_preset in (None, "ultrafast", "fast", "medium"), flow_preset),
               ("--flow-refinement", flow_refinement is None or flow_refinement >= 0, flow_refinement),
               ("--pf-start", pf_start in ("best", "pool"), pf_start),
@@ -228,6 +234,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     for opt, ok, v in checks:
         if not ok or (isinstance(v, float) and v != v):
             raise InputError(f"invalid value {v!r}", None, opt)
+    if estimate == "lineage" and method not in ("mht", "single"):
+        raise InputError(f"'lineage' needs --method mht or single (the {method} pool has no lineages)", None,
+                         "--estimate")
     torch.manual_seed(seed)
     seq = Sequence(seq_path, video=video, camera=camera)
     # the model stands upright along world −y: track in that world, whatever camera.json's is
@@ -316,7 +325,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "track_upright_sigma": cost.upright_sigma,
                         "flow_preset": flow_preset, "flow_refinement": flow_refinement,
                         "colour_edges": bool(colour_edges), "dynamics": dynamics, "memory": memory, "jumps": jumps,
-                        "flow_proposal": flow_proposal, "fb_relative": fcfg.fb_relative,
+                        "flow_proposal": flow_proposal, "fb_relative": fcfg.fb_relative, "estimate": estimate,
                         "sample_metric": cfg.sample_metric, "min_joint_separation": cfg.min_joint_separation,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
@@ -333,6 +342,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     writer = None
     pool, prev_pool, last, velocity, pool_score = None, None, None, None, None
     lineage = None                                # the previous frame's row each pool row descends from
+    pools, parents = [], []                       # every frame's optimised pool and its rows' parents
+    deferred = estimate == "lineage"              # the estimate (and its overlay) once every frame is in
     camd = cam_full.to(dtype=m.dtype)             # the output's pixels: the frames' own
     # small pools are dispatch-bound on one core: the next frame's descriptors are then computed in
     # a background thread on the other, and torch keeps to one thread (``PIPELINE_NODES``)
@@ -405,15 +416,27 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     out["hypotheses"].append({"cost": r.cost.double().numpy().round(6).tolist(),
                                               "sigmas": r.sigmas.double().numpy().round(5).tolist(),
                                               "x": r.x.double().numpy().round(5).tolist(), "parent": lineage})
+                    pools.append(r.x.clone())
+                    parents.append(lineage)
                     lineage = r.extra["parent"].tolist() if "parent" in r.extra else None
                     out["time_per_frame"].append(round(time.perf_counter() - t0, 4))
-                    if overlay:
+                    if overlay and not deferred:
                         from ..viz import draw_overlay
                         frame = draw_overlay(full, m, camd, best, f"frame {t}  cost {float(r.cost[r.best]):.4f}")
                         if writer is None:
                             writer = _video_writer(overlay, cam.fps, frame.shape[1], frame.shape[0])
                         writer.write(frame)
                 bar.update(fps=f"{1.0 / max(out['time_per_frame'][-1], 1e-6):.2f}")
+        if deferred and pools:
+            with torch.inference_mode():
+                X = _lineage_estimate(out, pools, parents, m, camd)
+                if overlay:
+                    from ..viz import draw_overlay
+                    for full, x, t, c in zip(seq.frames(rng.start, rng.stop), X, out["frames"], out["estimate_cost"]):
+                        frame = draw_overlay(full, m, camd, x, f"frame {t}  cost {c:.4f}  (lineage)")
+                        if writer is None:
+                            writer = _video_writer(overlay, cam.fps, frame.shape[1], frame.shape[0])
+                        writer.write(frame)
     finally:
         if frames_in is not None:
             frames_in.close()                    # (stops the background thread after an error)
@@ -421,6 +444,23 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         if writer is not None:
             writer.release()
     return out
+
+
+def _lineage_estimate(out: dict, pools: list, parents: list, model, camera) -> torch.Tensor:
+    """Replace ``out``'s per-frame estimate (joints3d, joints2d, parameters) by the lineage of the
+    last frame's least-cost hypothesis (``hypotheses.lineage_rows``); ``estimate_rows`` says which
+    row of each frame's pool it took, ``estimate_cost`` its cost there. Returns the poses (T, D)."""
+    from .hypotheses import lineage_rows
+    rows = lineage_rows([h["cost"] for h in out["hypotheses"]], parents)
+    X = torch.stack([p[i] for p, i in zip(pools, rows)])                          # (T, D)
+    j = model.joints(X)
+    uv, _ = camera.project(j)
+    out["joints3d"] = camera.to_camera(j).double().numpy().round(5).tolist()
+    out["joints2d"] = uv.double().numpy().round(3).tolist()
+    out["parameters"]["values"] = X.double().numpy().round(6).tolist()
+    out["estimate_rows"] = rows
+    out["estimate_cost"] = [h["cost"][i] for h, i in zip(out["hypotheses"], rows)]
+    return X
 
 
 def _prefetch(frames, size, fcfg, background: bool = True):
