@@ -14,7 +14,9 @@ scores it with `evaluate`, and prints one JSON object: per sequence MPJPE (mm), 
 the share of frames under 5 px and frames/s, and the means over the body sequences and over the arm
 sequences; also ``best_in_pool_mm``, the MPJPE of the pool's member nearest the truth on each frame
 (what a perfect choice among the hypotheses would give: how much the choice, rather than the pool,
-loses), and with ``--keep`` each result.json under DIR/result. The sets: ``ten`` (the comparison's four, the two §6 experiments, Bandai punch,
+loses); ``lineage`` per run and ``lineage_body`` / ``lineage_arm`` (the mean over the sequences and
+their jittered runs) score the same tracking with ``track --estimate lineage`` (session 17); and
+with ``--keep`` each result.json under DIR/result. The sets: ``ten`` (the comparison's four, the two §6 experiments, Bandai punch,
 raise-both-hands and bow, FAIR jumping), ``heldout`` (Bandai kick, walk-turn-left and
 wave-right-hand, CMU jumping jacks, martial 04 and 16_15), ``arms`` (the arm experiment with seeds
 0-3), ``bodies`` (the body experiment with seeds 0-3: mht against ``--set-kw method='"single"'``), ``mocap_arms`` (nine of the body sequences, each tracked with ``--model arm`` on the arm
@@ -103,6 +105,27 @@ def best_in_pool(res: dict, seq: Path, gt) -> float:
     return round(float(np.mean(errs)), 2)
 
 
+def lineage_eval(res: dict, seq: Path, gt) -> dict:
+    """MPJPE (mm), 2D error (px) and the share of frames under 5 px of the lineage estimate
+    (``track --estimate lineage``) of a result tracked with the per-frame one: the same tracking,
+    the history of the last frame's least-cost hypothesis instead (None without lineages)."""
+    import torch
+
+    from torchtrack import BodyModel, Camera
+    from torchtrack.eval.metrics import evaluate
+    from torchtrack.track.hypotheses import lineage_rows
+    H = res["hypotheses"]
+    if len(H) < 2 or H[1].get("parent") is None:
+        return None
+    rows = lineage_rows([h["cost"] for h in H], [h["parent"] for h in H])
+    m = BodyModel(res["model"])
+    cam = Camera.load(seq / "camera.json").gravity_aligned()[0]
+    j = m.joints(torch.tensor([H[t]["x"][i] for t, i in enumerate(rows)], dtype=m.dtype))
+    uv, _ = cam.project(j)
+    ev = evaluate({**res, "joints3d": cam.to_camera(j).double().numpy(), "joints2d": uv.double().numpy()}, gt)
+    return {k: ev[k] for k in ("mpjpe_mm", "error_2d_px", "frames_under_5px")}
+
+
 def make(name: str, out: Path, frames: int) -> Path:
     seq = out / name
     if (seq / "gt.json").is_file():
@@ -183,6 +206,9 @@ def main():
         rows[name] = {"mpjpe_mm": ev["mpjpe_mm"], "error_2d_px": ev["error_2d_px"],
                       "frames_under_5px": ev["frames_under_5px"], "frames_per_second": round(len(t) / sum(t), 2),
                       "best_in_pool_mm": best_in_pool(res, seq, gt)}
+        lin = lineage_eval(res, seq, gt)
+        if lin is not None:
+            rows[name]["lineage"] = lin
         for j in range(args.jitter):                # the same, from clicks moved by ~jitter-px
             with tempfile.TemporaryDirectory() as tmp:
                 ini = json.loads((seq / "init.json").read_text())
@@ -193,6 +219,9 @@ def main():
                 rj = track_sequence(seq, model=model, progress=False, init=Path(tmp) / "init.json", **kw)
             ej = evaluate(rj, gt)
             rows[name].setdefault("jitter", []).append({k: ej[k] for k in ("mpjpe_mm", "error_2d_px", "frames_under_5px")})
+            lin = lineage_eval(rj, seq, gt)
+            if lin is not None:
+                rows[name]["jitter"][-1]["lineage"] = lin
         if args.keep:
             from torchtrack.track.run import write_result
             (Path(args.out) / "result").mkdir(parents=True, exist_ok=True)
@@ -208,6 +237,10 @@ def main():
         if names:
             summary[f"mean_{kind}"] = {k: round(sum(rows[n][k] for n in names) / len(names), 3)
                                        for k in ("mpjpe_mm", "error_2d_px", "frames_under_5px", "best_in_pool_mm")}
+            if all("lineage" in rows[n] for n in names):      # the same runs, the lineage estimate
+                runs = [[rows[n]["lineage"]] + [j["lineage"] for j in rows[n].get("jitter", [])] for n in names]
+                summary[f"lineage_{kind}"] = {k: round(float(np.mean([r[k] for rr in runs for r in rr])), 3)
+                                              for k in ("mpjpe_mm", "error_2d_px", "frames_under_5px")}
             if args.jitter:      # the set mean of each jittered run, and over all runs with the first
                 runs = [[rows[n]] + rows[n]["jitter"] for n in names]
                 per = [{k: round(float(np.mean([r[i][k] for r in runs])), 3) for k in ("mpjpe_mm", "error_2d_px")}
