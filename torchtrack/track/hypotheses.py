@@ -61,6 +61,9 @@ class MHTConfig:
     max_joint_sigma: float = 0.1  # with ``joints``: cap on σ_j (metres of RMS joint motion)
     min_joint_separation: float = 0.0  # pruning also skips samples whose 3D joints lie within this
                                  # (metres, RMS over the joints) of a kept one's (0: off, the paper)
+    sample_flow_from: str = "parent"  # the pose whose image points a kept sample's flow term moves to
+                                 # the next frame: ``parent`` (the optimum it was drawn from) or
+                                 # ``own`` (the sample's own pose); a kinematic jump's is always its own
     flow_proposal: int = 0       # > 0: the pool's last (worst) row is replaced, before the optimiser, by
                                  # its first row fitted to the observed flow alone for this many
                                  # iterations (a data-driven proposal; 0: none, as the paper)
@@ -279,7 +282,8 @@ class MultipleHypothesisTracker:
                      pts, cfg.min_joint_separation)
         # the pose whose image points the flow term moves on to the next frame: a sample's optimum,
         # but a jump's own pose (its nodes lie elsewhere on the limb than its parent's)
-        prev = torch.where((keep >= n_regular).unsqueeze(-1), samples[keep], x[parent[keep]])
+        own = (keep >= n_regular) if cfg.sample_flow_from == "parent" else torch.ones_like(keep, dtype=torch.bool)
+        prev = torch.where(own.unsqueeze(-1), samples[keep], x[parent[keep]])
         extra = {"samples": samples.shape[0], "evaluations": obj.evaluations + fevals,
                  "next_score": acc[parent[keep]], "prev": prev, "parent": parent[keep]}
         if source is not None:

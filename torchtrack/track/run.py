@@ -161,6 +161,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
                    flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float | None = None, memory: float = 0.0, jumps: int = 0,
                    flow_proposal: int = 0, fb_relative: float | None = None, estimate: str = "frame",
+                   sample_flow_from: str = "parent",
                    pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
                    k_occ: float | None = None, upright_sigma: float | None = None,
                    track_upright_sigma: float | None = None,
@@ -216,7 +217,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--samples", samples >= 1, samples), ("--css-scale", css_scale > 0, css_scale),
               ("--dynamics", dynamics >= 0, dynamics), ("--memory", 0 <= memory < 1, memory),
               ("--iterations", iterations >= 1, iterations), ("--jumps", jumps >= 0, jumps),
-              ("--estimate", estimate in ESTIMATES, estimate), ("--flow-proposal", flow_proposal >= 0, flow_proposal),
+              ("--estimate", estimate in ESTIMATES, estimate),
+              ("--sample-flow-from", sample_flow_from in ("parent", "own"), sample_flow_from), ("--flow-proposal", flow_proposal >= 0, flow_proposal),
               ("--fb-relative", fb_relative is None or fb_relative >= 0, fb_relative),
               ("--flow-preset", flow_preset in (None, "ultrafast", "fast", "medium"), flow_preset),
               ("--flow-refinement", flow_refinement is None or flow_refinement >= 0, flow_refinement),
@@ -293,6 +295,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
                     dynamics=dynamics, memory=memory, jumps=jumps, flow_proposal=flow_proposal,
+                    sample_flow_from=sample_flow_from,
                     sample_metric=sample_metric or SAMPLE_METRIC_DEFAULTS[kind],
                     min_joint_separation=float(JOINT_SEPARATION_DEFAULTS[kind] if min_joint_separation is None
                                                else min_joint_separation))
@@ -326,6 +329,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "flow_preset": flow_preset, "flow_refinement": flow_refinement,
                         "colour_edges": bool(colour_edges), "dynamics": dynamics, "memory": memory, "jumps": jumps,
                         "flow_proposal": flow_proposal, "fb_relative": fcfg.fb_relative, "estimate": estimate,
+                        "sample_flow_from": sample_flow_from,
                         "sample_metric": cfg.sample_metric, "min_joint_separation": cfg.min_joint_separation,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
