@@ -206,6 +206,16 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``size_prior``: the body size the initialisation's proportion prior pulls to, a fraction of
     the model's defaults (``InitConfig.size``; default ``initialize.BODY_SIZE`` = 0.9 for a body,
     1 for an arm; a monocular view cannot tell a body's size, so this sets its depth).
+    ``estimate``: ``frame`` (each frame's least-cost hypothesis, Fig. 4) or ``lineage`` (offline:
+    the history of the last frame's least-cost hypothesis, followed back through the pool's
+    parents; ``estimate_rows`` and ``estimate_cost`` in the result say which row of each frame's
+    pool it took; mht and single only).
+    ``flow_proposal``: mht replaces its pool's last row each frame by its first fitted to the flow
+    alone for this many iterations (``MHTConfig.flow_proposal``; 0: none).
+    ``fb_relative``: α of the forward-backward threshold that grows with the motion
+    (``FeatureConfig.fb_relative``; 0: a fixed 1 px).
+    ``sample_flow_from``: whose image points a kept sample's flow term moves (``parent``, its
+    optimum; ``own``, its own pose; ``MHTConfig.sample_flow_from``).
     ``flow_preset`` / ``flow_refinement``: the DIS optical flow (``FLOW_DEFAULTS`` per model kind
     when the preset is not given: a body ``medium`` without variational refinement, an arm
     ``ultrafast``; a preset given alone keeps its own refinement)."""
@@ -218,7 +228,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--dynamics", dynamics >= 0, dynamics), ("--memory", 0 <= memory < 1, memory),
               ("--iterations", iterations >= 1, iterations), ("--jumps", jumps >= 0, jumps),
               ("--estimate", estimate in ESTIMATES, estimate),
-              ("--sample-flow-from", sample_flow_from in ("parent", "own"), sample_flow_from), ("--flow-proposal", flow_proposal >= 0, flow_proposal),
+              ("--sample-flow-from", sample_flow_from in ("parent", "own"), sample_flow_from),
+              ("--flow-proposal", flow_proposal >= 0, flow_proposal),
               ("--fb-relative", fb_relative is None or fb_relative >= 0, fb_relative),
               ("--flow-preset", flow_preset in (None, "ultrafast", "fast", "medium"), flow_preset),
               ("--flow-refinement", flow_refinement is None or flow_refinement >= 0, flow_refinement),
