@@ -1,0 +1,87 @@
+"""Does the cost prefer the truth? The cost terms of a tracked pose against the truth's, frame by frame.
+
+    python scripts/track_set.py --out DIR --set S --keep
+    python scripts/truth_vs_tracked.py DIR NAME --frames 3,4,5 [--joints l_shoulder,l_elbow,r_shoulder,r_elbow]
+                                       [--cost-kw flow_weight=0.0 ...]
+
+For each frame t: the truth in the tracker's shape (its proportions and volumes, the ground truth's
+3D joints fitted by ``ik.fit_joints_3d`` with x_a free) optimised on frame t as the tracker would
+(6 iterations, its previous pose the truth's at t − 1), and a *hybrid*: the tracked pose with the
+columns of ``--joints`` (their DOF, e.g. both arms) taken from that optimised truth, optimised
+again with the tracked previous pose (what the tracker would have to reach from where it was), and
+the tracked pose optimised the same way.
+Prints the cost and its terms (``Objective.evaluate``), and the 2D error of the ``--joints``
+(px), of the tracked pose and of the hybrid, all under the tracker's own cost
+(``run.tracking_cost``, with ``--cost-kw`` overrides) and flow (``run.FLOW_DEFAULTS``). A hybrid
+whose edge term is lower but whose total is higher says the image prefers the truth and another
+term holds the tracker back.
+"""
+from __future__ import annotations
+
+import argparse
+import ast
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("dir", help="track_set.py's --out DIR, run with --keep")
+    ap.add_argument("name", help="a sequence of the set (DIR/result/NAME.json)")
+    ap.add_argument("--frames", required=True, help="comma-separated frames (each > 0)")
+    ap.add_argument("--joints", default="l_shoulder,l_elbow,l_wrist,r_shoulder,r_elbow,r_wrist",
+                    help="the joints whose DOF the hybrid takes from the truth (and whose 2D error is shown)")
+    ap.add_argument("--cost-kw", action="append", default=[], metavar="KEY=VALUE")
+    args = ap.parse_args()
+    import torch
+
+    from torchtrack import BodyModel
+    from torchtrack.cost import Objective
+    from torchtrack.data.sequence import Sequence
+    from torchtrack.image import FeatureConfig, compute_features
+    from torchtrack.ik import fit_joints_3d
+    from torchtrack.optim import BodyProblem, OptimOptions, minimize
+    from torchtrack.track.run import FLOW_DEFAULTS, tracking_cost
+    d = Path(args.dir)
+    res = json.loads((d / "result" / f"{args.name}.json").read_text())
+    seq = Sequence(d / "seq" / args.name)
+    gt = json.loads((d / "seq" / args.name / "gt.json").read_text())
+    m = BodyModel(res["model"])
+    L = m.layout
+    kind = "arm" if m.name.startswith("arm") else "human"
+    frames = [int(f) for f in args.frames.split(",")]
+    X = torch.tensor(res["parameters"]["values"], dtype=m.dtype)
+    names = [n for n in m.joint_names if n in gt["joints"]]
+    cam, _ = seq.camera.gravity_aligned()
+    J = torch.tensor(np.array(gt["joints3d"])[:, [gt["joints"].index(n) for n in names]], dtype=m.dtype)
+    J = (J - cam.t.to(J)) @ cam.R.to(J)                          # camera coordinates → the tracking world
+    need = sorted(set(frames + [f - 1 for f in frames]))
+    truth = dict(zip(need, fit_joints_3d(m, J[need], names, x0=X[need], free=("x_a",), mirror=False).x))
+    cost = tracking_cost(kind, **{k: ast.literal_eval(v) for k, v in (a.split("=", 1) for a in args.cost_kw)})
+    fc = FeatureConfig(flow_preset=FLOW_DEFAULTS[kind][0], flow_refinement=FLOW_DEFAULTS[kind][1])
+    watch = args.joints.split(",")
+    cols = torch.tensor([any(j.startswith(n + "_") for n in watch) for j in L.names]) & L.mask("x_a")   # their DOF
+    lo, hi, W, free = L.lower.to(m.dtype), L.upper.to(m.dtype), L.metric(dtype=m.dtype), L.mask("x_a")
+    G2 = np.array(gt["joints2d"])
+    print(f"{args.name}: hybrid columns {[n for n, c in zip(L.names, cols) if c]}")
+    for f in frames:
+        feats = compute_features(seq.frame(f), seq.frame(f - 1), fc)
+        opt = lambda x0, xp: minimize(BodyProblem(Objective(m, cam, feats, cost, x_prev=xp[None])), x0[None],  # noqa: E731
+                                      lo, hi, W, free, OptimOptions(max_iter=6)).x[0]
+        hybrid = X[f].clone()
+        hybrid[cols] = opt(truth[f], truth[f - 1])[cols]
+        obj = Objective(m, cam, feats, cost, x_prev=X[f - 1][None])
+        for label, x in (("tracked", opt(X[f], X[f - 1])), ("hybrid", opt(hybrid, X[f - 1]))):
+            ev = obj.evaluate(x[None])
+            uv, _ = cam.project(m.joints(x[None]))
+            e = np.linalg.norm(uv[0].double().numpy()[[m.joint_names.index(n) for n in watch]]
+                               - G2[f][[gt["joints"].index(n) for n in watch]], axis=-1)
+            print(f"frame {f:3d} {label:8s} cost {float(ev.cost[0]):.4f}",
+                  " ".join(f"{k} {float(v[0]):.4f}" for k, v in ev.terms.items()),
+                  "| 2D px", " ".join(f"{n} {v:.1f}" for n, v in zip(watch, e)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
