@@ -302,6 +302,7 @@ def test_track_and_evaluate_cli(body_seq, tmp_path):
     assert res["settings"]["sigma_flow"] == FLOW_SIGMA_DEFAULTS["human"] == 3.0                      # and flow σ
     assert (res["settings"]["sample_metric"], res["settings"]["min_joint_separation"]) == ("joints", 0.02)  # and pool
     assert (res["settings"]["upright_sigma"], res["settings"]["track_upright_sigma"]) == (BODY_UPRIGHT_SIGMA, 0.0)
+    assert (res["settings"]["fb_relative"], res["settings"]["estimate"]) == (0.03, "frame")          # the flow test
     assert ov.is_file() and ov.stat().st_size > 1000
     r = subprocess.run([sys.executable, "-m", "torchtrack", "evaluate", str(out), str(body_seq / "gt.json"),
                         "--plot", str(tmp_path / "err.png")], capture_output=True, text=True)

@@ -448,7 +448,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "alone for this many iterations (0: none, the paper)")
     p.add_argument("--fb-relative", type=float, default=None,
                    help="alpha of a forward-backward flow threshold that grows with the motion (Sundaram et al. "
-                        "2010): 1 - exp(-e^2 / (1 + alpha (|w|^2 + |w'|^2))) (default 0: a fixed 1 px)")
+                        "2010): 1 - exp(-e^2 / (1 + alpha (|w|^2 + |w'|^2))) (default 0.03; 0: a fixed 1 px)")
     p.add_argument("--memory", type=float, default=0.0,
                    help="lambda: estimate = least discounted cost along a hypothesis' lineage (0: the paper)")
     p.add_argument("--k-occ", type=float, default=None,

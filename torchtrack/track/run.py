@@ -114,6 +114,14 @@ PIPELINE_NODES = 5000
 # runs each) 76.1 ± 6.0 / 72.0 ± 1.7 mm, 5.21 / 5.14 px: the sampled hypotheses no longer wander
 # along the directions the image cannot fix.
 DYNAMICS = 1.0
+
+# α of the forward-backward flow test that grows with the motion (``FeatureConfig.fb_relative``,
+# Sundaram, Brox & Keutzer 2010: κ = exp(−e² / (1 px² + α (|w|² + |ŵ|²)))), for tracking; a fixed
+# 1 px threshold (α = 0, ``FeatureConfig``'s own default and ``torchtrack features``') gives a limb
+# moving 10–20 px a frame a flow confidence near 0 wherever DIS's round trip errs by 2 px. Session
+# 17, three runs per set (README, *Session 17*): the arm seeds 70.0 → 51.5 mm, 9.66 → 4.90 px; the
+# foreign bodies 146.1 → 143.2 mm, 14.43 → 13.12 px; the body experiment's seeds level.
+FB_RELATIVE = 0.03
 # the metric of the eigenproblem whose most uncertain directions mht samples
 # (``MHTConfig.sample_metric``; ``track --sample-metric``; ``layout`` is the paper's) and the
 # separation of the kept hypotheses' 3D joints (``MHTConfig.min_joint_separation``, metres RMS;
@@ -213,7 +221,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``flow_proposal``: mht replaces its pool's last row each frame by its first fitted to the flow
     alone for this many iterations (``MHTConfig.flow_proposal``; 0: none).
     ``fb_relative``: α of the forward-backward threshold that grows with the motion
-    (``FeatureConfig.fb_relative``; 0: a fixed 1 px).
+    (``FeatureConfig.fb_relative``; default ``FB_RELATIVE`` = 0.03; 0: a fixed 1 px, the paper's).
     ``sample_flow_from``: whose image points a kept sample's flow term moves (``parent``, its
     optimum; ``own``, its own pose; ``MHTConfig.sample_flow_from``).
     ``flow_preset`` / ``flow_refinement``: the DIS optical flow (``FLOW_DEFAULTS`` per model kind
@@ -329,7 +337,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     else:
         tracker = MultipleHypothesisTracker(m, cam, cfg, cost, free=free)
     fcfg = FeatureConfig(flow_preset=flow_preset, flow_refinement=flow_refinement, colour_edges=bool(colour_edges),
-                         fb_relative=0.0 if fb_relative is None else fb_relative)
+                         fb_relative=FB_RELATIVE if fb_relative is None else fb_relative)
     out = {"model": m.name, "joints": m.joint_names, "frames": [], "joints3d": [], "joints2d": [],
            "parameters": {"names": m.layout.names, "values": []}, "hypotheses": [], "time_per_frame": [],
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
