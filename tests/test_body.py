@@ -262,3 +262,31 @@ def test_tree_kinematics_matches_pytorch_kinematics(name, human64, arm64):
     (m._fk(a) * w).sum().backward()
     (m.chain.forward_kinematics_tensor(b, analytical_grad=False) * w).sum().backward()
     assert torch.allclose(a.grad, b.grad, atol=1e-10)
+
+
+def test_shape_cache_serves_a_pool_of_several_shapes():
+    """A pool whose hypotheses have two shapes (x_d) gets each one's surfaces, built once and
+    reused (the same nodes as a model without a cache, row by row), and a forward-mode Jacobian
+    through the model still sees the shape."""
+    m, fresh = BodyModel("human"), BodyModel("human")
+    L = m.layout
+    x = L.vector(batch=4)
+    x[[1, 3], L.index("torso.a1")] += 0.05
+    x[:, L.index("l_elbow_flex")] = torch.tensor([0.1, 0.4, 0.7, 1.0])
+    a = m(x).nodes
+    for b in range(4):
+        assert torch.allclose(a[b], fresh(x[b:b + 1], cache=False).nodes[0], atol=1e-6)
+    assert len(m._shape_cache) == 2
+    import torchtrack.model.body as body
+    built = []
+    orig = body.surface
+    body.surface = lambda sp, eo: (built.append(sp.shape[0]), orig(sp, eo))[1]
+    try:
+        again = m(x.flip(0)).nodes                      # the same two shapes, other rows: no rebuild
+    finally:
+        body.surface = orig
+    assert built == [] and torch.allclose(again, a.flip(0))
+    col = L.index("torso.a1")
+    J = torch.func.jacfwd(lambda v: m(x[:1] + v * torch.nn.functional.one_hot(torch.tensor(col), L.dim)).nodes)(
+        torch.zeros((), dtype=x.dtype))
+    assert float(J.abs().max()) > 0                     # the torso's nodes move with its size

@@ -439,32 +439,60 @@ class BodyModel:
         alpha = self._alpha_off + self._alpha_sign * sp[..., 8]
         return torch.cat([sp[..., :8], alpha.unsqueeze(-1)], dim=-1)
 
+    SHAPE_CACHE = 16                # distinct (x_d, bone lengths) whose part surfaces are kept
+
     def _local_surface(self, x: torch.Tensor, eo: torch.Tensor, part_idx: torch.Tensor, cache: bool = True):
         """Points and normals in the part frames, (B, M, 3) each, for Ω coordinates eo: (M, 2).
 
-        When every hypothesis has the same x_d and bone lengths (tracking), the surface is built
-        once and broadcast; the last result is kept and reused while they do not change.
+        The surfaces depend only on x_d and the bone lengths, which tracking holds: they are built
+        once per distinct shape in the pool (a pool whose hypotheses all share one is broadcast)
+        and the last ``SHAPE_CACHE`` shapes are kept and reused. (Until session 17 one shape was
+        kept and only a pool that shared it was served, so a pool that kept hypotheses of two
+        shapes from its initialisation rebuilt every surface at every evaluation: ~30 % of a body
+        frame.)
         """
         B = x.shape[0]
         sp = self._shape_params(x)                                    # (B, P, 9)
         bone_len = torch.where(self._bone_col >= 0, x[:, self._bone_col.clamp_min(0)], torch.zeros_like(x[:, :1]))
+        if not cache or x.requires_grad or torch._C._functorch.is_functorch_wrapped_tensor(x):
+            return self._build_surface(sp, bone_len, eo, part_idx)        # derivatives through the shape
         key = torch.cat([sp.flatten(1), bone_len], dim=1)             # (B, P*10)
-        shared = cache and not x.requires_grad and (B == 1 or bool((key == key[:1]).all()))
-        if shared:
-            c = self._shape_cache
-            if c is not None and c[0] is eo and c[1].shape == key[0].shape and c[1].dtype == key.dtype \
-                    and torch.equal(c[1], key[0]):
-                return c[2].expand(B, -1, -1), c[3].expand(B, -1, -1)
-            sp, bone_len = sp[:1], bone_len[:1]
+        if B == 1 or bool((key == key[:1]).all()):
+            uniq, inv = key[:1], None
+        else:
+            uniq, inv = torch.unique(key, dim=0, return_inverse=True)  # (U, P*10), (B,)
+        entries = self._shape_cache = [c for c in (self._shape_cache or [])
+                                       if c[0] is eo and c[1].shape == key.shape[1:] and c[1].dtype == key.dtype]
+        found = [None] * uniq.shape[0]
+        if entries:
+            hit = (uniq.unsqueeze(1) == torch.stack([c[1] for c in entries]).unsqueeze(0)).all(-1)   # (U, E)
+            for u, e in zip(*[t.tolist() for t in torch.nonzero(hit, as_tuple=True)]):
+                found[u] = entries[e]
+        missing = [u for u, f in enumerate(found) if f is None]
+        if missing:
+            first = torch.arange(B, device=x.device) if inv is None else \
+                torch.full((uniq.shape[0],), B, dtype=torch.long, device=x.device).scatter_reduce(
+                    0, inv, torch.arange(B, device=x.device), "amin")          # a row of each shape
+            rows = first[missing] if inv is not None else first[:1]
+            q, n = self._build_surface(sp[rows], bone_len[rows], eo, part_idx)
+            for j, u in enumerate(missing):
+                found[u] = (eo, uniq[u].clone(), q[j:j + 1], n[j:j + 1])
+                entries.append(found[u])
+            del entries[:-self.SHAPE_CACHE]
+        if len(found) == 1:
+            return found[0][2].expand(B, -1, -1), found[0][3].expand(B, -1, -1)
+        q = torch.cat([f[2] for f in found]).index_select(0, inv)
+        n = torch.cat([f[3] for f in found]).index_select(0, inv)
+        return q, n
+
+    def _build_surface(self, sp: torch.Tensor, bone_len: torch.Tensor, eo: torch.Tensor, part_idx: torch.Tensor):
+        """Points and normals (B', M, 3) of the parts' surfaces for shape parameters sp (B', P, 9)
+        and bone lengths (B', P)."""
         q, n = surface(sp[:, part_idx], eo)
         q = torch.einsum("mij,bmj->bmi", self._align[part_idx], q)
         n = torch.einsum("mij,bmj->bmi", self._align[part_idx], n)
         c = self._center0 + (self._bone_frac * bone_len).unsqueeze(-1) * self._bone_dir  # (B', P, 3)
-        q = q + c[:, part_idx]
-        if shared:
-            self._shape_cache = (eo, key[0].clone(), q, n)
-            q, n = q.expand(B, -1, -1), n.expand(B, -1, -1)
-        return q, n
+        return q + c[:, part_idx], n
 
     def forward(self, x: torch.Tensor, cache: bool = True) -> BodyState:
         """Evaluate the model.
