@@ -74,7 +74,7 @@ def _kernel(sigma: float) -> int:
 def sobel(img: torch.Tensor) -> torch.Tensor:
     """Normalised Sobel derivatives (gx, gy) of ``img`` (..., H, W) → (..., 2, H, W), replicate
     border: ``kornia.filters.spatial_gradient(img, mode="sobel", normalized=True)`` computed
-    separably, [1, 0, −1]-difference × [1, 2, 1]-smoothing over 8, which gives the same maps
+    separably, a [−1, 0, 1] difference times a [1, 2, 1] smoothing over 8, which gives the same maps
     (to float rounding, tested) in a third of the time of kornia's 3×3 convolution on a CPU
     (1.2 against 3.8 ms at 640×480, session 17)."""
     p = F.pad(img.reshape(-1, 1, *img.shape[-2:]), (1, 1, 1, 1), mode="replicate")[:, 0]   # (N, H+2, W+2)
@@ -172,10 +172,11 @@ class FrameFeatures:
         moved = uv_prev + fw
         bw = self.sample(self.stack(self.FLOW_BW), moved)
         cfg = self.config
-        s2 = cfg.fb_threshold ** 2
-        if cfg.fb_relative > 0:
-            s2 = s2 + cfg.fb_relative * ((fw * fw).sum(-1) + (bw * bw).sum(-1))
-        e = (fw + bw).norm(dim=-1) / s2.sqrt() if torch.is_tensor(s2) else (fw + bw).norm(dim=-1) / cfg.fb_threshold
+        e = (fw + bw).norm(dim=-1)
+        if cfg.fb_relative > 0:                  # the threshold grows with the motion
+            e = e / (cfg.fb_threshold ** 2 + cfg.fb_relative * ((fw * fw).sum(-1) + (bw * bw).sum(-1))).sqrt()
+        else:
+            e = e / cfg.fb_threshold
         W, H = self.size
         inside = (uv_prev[..., 0] >= 0) & (uv_prev[..., 0] <= W - 1) & (uv_prev[..., 1] >= 0) & (uv_prev[..., 1] <= H - 1)
         return moved, torch.exp(-e * e) * inside
