@@ -44,8 +44,11 @@ def choices(H: list[dict], rule: str, lag: int = 0) -> list[int]:
         return i
 
     T = len(H)
-    if rule in ("final", "sum"):
-        i = int(np.argmin(cost[-1] if rule == "final" else summed[-1]))
+    if rule == "final":                          # what track --estimate lineage reports
+        from torchtrack.track.hypotheses import lineage_rows
+        return lineage_rows(cost, par)
+    if rule == "sum":
+        i = int(np.argmin(summed[-1]))
         return [ancestor(T - 1, i, t) for t in range(T)]
     key = summed if rule == "lagsum" else cost
     return [ancestor(min(T - 1, t + lag), int(np.argmin(key[min(T - 1, t + lag)])), t) for t in range(T)]

@@ -113,16 +113,15 @@ def lineage_eval(res: dict, seq: Path, gt) -> dict:
 
     from torchtrack import BodyModel, Camera
     from torchtrack.eval.metrics import evaluate
-    from torchtrack.track.hypotheses import lineage_rows
+    from torchtrack.track.run import _lineage_estimate
     H = res["hypotheses"]
     if len(H) < 2 or H[1].get("parent") is None:
         return None
-    rows = lineage_rows([h["cost"] for h in H], [h["parent"] for h in H])
     m = BodyModel(res["model"])
-    cam = Camera.load(seq / "camera.json").gravity_aligned()[0]
-    j = m.joints(torch.tensor([H[t]["x"][i] for t, i in enumerate(rows)], dtype=m.dtype))
-    uv, _ = cam.project(j)
-    ev = evaluate({**res, "joints3d": cam.to_camera(j).double().numpy(), "joints2d": uv.double().numpy()}, gt)
+    cam = Camera.load(seq / "camera.json").gravity_aligned()[0]          # the world track works in
+    lin = {**res, "parameters": dict(res["parameters"])}
+    _lineage_estimate(lin, [torch.tensor(h["x"], dtype=m.dtype) for h in H], m, cam)
+    ev = evaluate(lin, gt)
     return {k: ev[k] for k in ("mpjpe_mm", "error_2d_px", "frames_under_5px")}
 
 

@@ -173,6 +173,18 @@ def test_tracker_with_jumps_runs_within_bounds(body_seq):
     assert len(joints_step(0.02).next_pool) == 1
 
 
+def _distinct_starts(body_seq, m, n: int, scale: float, seed: int) -> torch.Tensor:
+    """(n, D) poses around frame 1's rendered pose (its x_a, the model's default shape), each
+    joint and root column moved by scale · N(0, 1), within the bounds."""
+    L = m.layout
+    poses = json.loads((body_seq / "poses.json").read_text())
+    x0 = L.vector(batch=1, dtype=m.dtype)
+    xa = L.mask("x_a")
+    x0[:, xa] = torch.tensor(poses["poses"][1], dtype=m.dtype)[xa]
+    g = torch.Generator().manual_seed(seed)
+    return L.clamp(x0 + scale * torch.randn(n, L.dim, generator=g, dtype=m.dtype) * xa)
+
+
 def test_flow_proposal_replaces_the_last_row(body_seq):
     """``flow_proposal``: the pool's last row is the first row fitted to the flow alone; the
     result says where each row came from (``source``), carry predicts it by its own motion from
@@ -184,12 +196,7 @@ def test_flow_proposal_replaces_the_last_row(body_seq):
     seq = Sequence(body_seq)
     m = BodyModel("human")
     L = m.layout
-    poses = json.loads((body_seq / "poses.json").read_text())
-    x0 = L.vector(batch=1, dtype=m.dtype)
-    xa = L.mask("x_a")
-    x0[:, xa] = torch.tensor(poses["poses"][1], dtype=m.dtype)[xa]
-    g = torch.Generator().manual_seed(1)
-    start = L.clamp(x0 + 0.03 * torch.randn(3, L.dim, generator=g, dtype=m.dtype) * xa)
+    start = _distinct_starts(body_seq, m, 3, 0.03, seed=1)
     feats = compute_features(seq.frame(2), seq.frame(1))
     cfg = MHTConfig(hypotheses=3, directions=1, iterations=2, velocity=0, flow_proposal=2)
     r = MultipleHypothesisTracker(m, seq.camera, cfg).step(start.clone(), feats, prev_pool=start.clone())
@@ -233,12 +240,7 @@ def test_carry_follows_each_lineage(body_seq):
     seq = Sequence(body_seq)
     m = BodyModel("human")
     L = m.layout
-    poses = json.loads((body_seq / "poses.json").read_text())
-    x0 = L.vector(batch=1, dtype=m.dtype)
-    xa = L.mask("x_a")
-    x0[:, xa] = torch.tensor(poses["poses"][1], dtype=m.dtype)[xa]
-    g = torch.Generator().manual_seed(0)
-    start = L.clamp(x0 + 0.05 * torch.randn(4, L.dim, generator=g, dtype=m.dtype) * xa)    # 4 distinct starts
+    start = _distinct_starts(body_seq, m, 4, 0.05, seed=0)
     tr = MultipleHypothesisTracker(m, seq.camera, MHTConfig(hypotheses=4, directions=2, iterations=2, velocity=0))
     r = tr.step(start.clone(), compute_features(seq.frame(1), seq.frame(0)))
     pool, prev, vel = carry(L, r, start)

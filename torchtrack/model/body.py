@@ -470,10 +470,12 @@ class BodyModel:
                 found[u] = entries[e]
         missing = [u for u, f in enumerate(found) if f is None]
         if missing:
-            first = torch.arange(B, device=x.device) if inv is None else \
-                torch.full((uniq.shape[0],), B, dtype=torch.long, device=x.device).scatter_reduce(
-                    0, inv, torch.arange(B, device=x.device), "amin")          # a row of each shape
-            rows = first[missing] if inv is not None else first[:1]
+            if inv is None:
+                rows = [0]
+            else:                                                     # a row of each missing shape
+                first = torch.full((uniq.shape[0],), B, dtype=torch.long, device=x.device).scatter_reduce(
+                    0, inv, torch.arange(B, device=x.device), "amin")
+                rows = first[missing]
             q, n = self._build_surface(sp[rows], bone_len[rows], eo, part_idx)
             for j, u in enumerate(missing):
                 found[u] = (eo, uniq[u].clone(), q[j:j + 1], n[j:j + 1])

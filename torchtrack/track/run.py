@@ -365,7 +365,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     writer = None
     pool, prev_pool, last, velocity, pool_score = None, None, None, None, None
     lineage = None                                # the previous frame's row each pool row descends from
-    pools, parents = [], []                       # every frame's optimised pool and its rows' parents
+    pools = []                                    # every frame's optimised pool (unrounded)
     deferred = estimate == "lineage"              # the estimate (and its overlay) once every frame is in
     camd = cam_full.to(dtype=m.dtype)             # the output's pixels: the frames' own
     # small pools are dispatch-bound on one core: the next frame's descriptors are then computed in
@@ -440,26 +440,19 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                                               "sigmas": r.sigmas.double().numpy().round(5).tolist(),
                                               "x": r.x.double().numpy().round(5).tolist(), "parent": lineage})
                     pools.append(r.x.clone())
-                    parents.append(lineage)
                     lineage = r.extra["parent"].tolist() if "parent" in r.extra else None
                     out["time_per_frame"].append(round(time.perf_counter() - t0, 4))
                     if overlay and not deferred:
-                        from ..viz import draw_overlay
-                        frame = draw_overlay(full, m, camd, best, f"frame {t}  cost {float(r.cost[r.best]):.4f}")
-                        if writer is None:
-                            writer = _video_writer(overlay, cam.fps, frame.shape[1], frame.shape[0])
-                        writer.write(frame)
+                        writer = _overlay_frame(writer, overlay, cam.fps, full, m, camd, best,
+                                                f"frame {t}  cost {float(r.cost[r.best]):.4f}")
                 bar.update(fps=f"{1.0 / max(out['time_per_frame'][-1], 1e-6):.2f}")
         if deferred and pools:
             with torch.inference_mode():
-                X = _lineage_estimate(out, pools, parents, m, camd)
+                X = _lineage_estimate(out, pools, m, camd)
                 if overlay:
-                    from ..viz import draw_overlay
                     for full, x, t, c in zip(seq.frames(rng.start, rng.stop), X, out["frames"], out["estimate_cost"]):
-                        frame = draw_overlay(full, m, camd, x, f"frame {t}  cost {c:.4f}  (lineage)")
-                        if writer is None:
-                            writer = _video_writer(overlay, cam.fps, frame.shape[1], frame.shape[0])
-                        writer.write(frame)
+                        writer = _overlay_frame(writer, overlay, cam.fps, full, m, camd, x,
+                                                f"frame {t}  cost {c:.4f}  (lineage)")
     finally:
         if frames_in is not None:
             frames_in.close()                    # (stops the background thread after an error)
@@ -469,12 +462,24 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     return out
 
 
-def _lineage_estimate(out: dict, pools: list, parents: list, model, camera) -> torch.Tensor:
+def _overlay_frame(writer, path, fps, frame, model, camera, x, text):
+    """Draw the model at x (D,) over ``frame`` into the overlay video at ``path`` (opened on the
+    first frame); returns the writer."""
+    from ..viz import draw_overlay
+    img = draw_overlay(frame, model, camera, x, text)
+    if writer is None:
+        writer = _video_writer(path, fps, img.shape[1], img.shape[0])
+    writer.write(img)
+    return writer
+
+
+def _lineage_estimate(out: dict, pools: list, model, camera) -> torch.Tensor:
     """Replace ``out``'s per-frame estimate (joints3d, joints2d, parameters) by the lineage of the
-    last frame's least-cost hypothesis (``hypotheses.lineage_rows``); ``estimate_rows`` says which
-    row of each frame's pool it took, ``estimate_cost`` its cost there. Returns the poses (T, D)."""
+    last frame's least-cost hypothesis (``hypotheses.lineage_rows``, on ``out["hypotheses"]``'s
+    costs and parents; ``pools``: each frame's pool (k_t, D)); ``estimate_rows`` says which row of
+    each frame's pool it took, ``estimate_cost`` its cost there. Returns the poses (T, D)."""
     from .hypotheses import lineage_rows
-    rows = lineage_rows([h["cost"] for h in out["hypotheses"]], parents)
+    rows = lineage_rows([h["cost"] for h in out["hypotheses"]], [h["parent"] for h in out["hypotheses"]])
     X = torch.stack([p[i] for p, i in zip(pools, rows)])                          # (T, D)
     j = model.joints(X)
     uv, _ = camera.project(j)
