@@ -2,6 +2,8 @@
 and the objective's minimum at the true pose of rendered frames."""
 import math
 
+import cv2
+
 import numpy as np
 import pytest
 import torch
@@ -212,6 +214,33 @@ def test_sobel_matches_kornia():
     v, u = torch.meshgrid(torch.arange(20.0), torch.arange(30.0), indexing="ij")
     gr = sobel(0.3 * u - 0.7 * v)[..., 1:-1, 1:-1]
     assert torch.allclose(gr[0], torch.tensor(0.3)) and torch.allclose(gr[1], torch.tensor(-0.7))
+
+
+def test_cpu_descriptors_match_kornia():
+    """The CPU path of the smoothed image and its gradient (OpenCV) gives the kornia path's maps
+    (``gaussian_blur2d`` with reflected borders, then ``sobel``) to float rounding, borders
+    included; and the two flow directions computed side by side are the serial DIS fields."""
+    import kornia
+    from torchtrack.image import FeatureConfig, _dis, _kernel, _smooth_gradient, flow_maps
+    cfg = FeatureConfig()
+    grey = (np.random.default_rng(0).random((37, 53)) * 255).astype(np.uint8)
+    k = _kernel(cfg.sigma)
+    got = _smooth_gradient(grey, cfg, dict(device="cpu", dtype=torch.float32), k)
+    t = torch.from_numpy(grey.astype(np.float64) / 255)[None, None]
+    s = kornia.filters.gaussian_blur2d(t, (k, k), (cfg.sigma, cfg.sigma))
+    gr = kornia.filters.spatial_gradient(s, mode="sobel", normalized=True)[0, 0]
+    want = (s[0, 0], gr[0], gr[1], gr.norm(dim=0))
+    for a, b in zip(got, want):
+        assert a.dtype == torch.float32 and a.shape == (37, 53)
+        assert torch.allclose(a.double(), b, atol=2e-6), (a.double() - b).abs().max()
+    ref = _smooth_gradient(grey, cfg, dict(device="cpu", dtype=torch.float64), k)   # the kornia path
+    for a, b in zip(ref, want):
+        assert torch.allclose(a, b, atol=1e-6)
+    a, b = procedural_background(160, 120, 1), procedural_background(160, 120, 2)
+    m = flow_maps(b, a, cfg)
+    ga, gb = (cv2.cvtColor(i, cv2.COLOR_BGR2GRAY) for i in (a, b))
+    assert np.array_equal(m["flow_fw"], _dis("ultrafast").calc(ga, gb, None))
+    assert np.array_equal(m["flow_bw"], _dis("ultrafast").calc(gb, ga, None))
 
 
 def test_features_without_flow():

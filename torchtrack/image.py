@@ -1,8 +1,10 @@
 """Frame descriptors (§3.2): everything the cost reads from the pixels, computed once per frame.
 
-* grey image smoothed with a Gaussian (kornia), Sobel gradient (kornia's, computed separably:
-  ``sobel``), its magnitude and orientation;
-* dense optical flow between the previous and this frame, forward and backward (OpenCV DIS);
+* grey image smoothed with a Gaussian (kornia's ``gaussian_blur2d``), Sobel gradient (kornia's,
+  computed separably: ``sobel``), its magnitude and orientation; on a CPU the same maps from
+  OpenCV (``_smooth_gradient``, tested equal);
+* dense optical flow between the previous and this frame, forward and backward (OpenCV DIS, the
+  two directions in two threads);
 * an outlier map from forward-backward inconsistency;
 * a motion-boundary map from flow discontinuities and the outlier map, smoothed (Fig. 2).
 
@@ -11,6 +13,8 @@ sub-pixel image points, batched.
 """
 from __future__ import annotations
 
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -225,12 +229,32 @@ def _motion_boundary(flow: np.ndarray, outlier: np.ndarray, flow_scale: float, s
     return cv2.min(cv2.multiply(up, 2.0), 1.0)
 
 
-@lru_cache(maxsize=8)
+_DIS_LOCAL = threading.local()
+
+
 def _dis(preset: str, refinement: int | None = None):
-    dis = cv2.DISOpticalFlow_create(DIS_PRESETS[preset])
-    if refinement is not None:
-        dis.setVariationalRefinementIterations(int(refinement))
-    return dis
+    """This thread's DIS object for these settings (one per thread: a DIS object keeps state
+    between calls, so two threads must not share one)."""
+    cache = _DIS_LOCAL.__dict__.setdefault("dis", {})
+    key = (preset, refinement)
+    if key not in cache:
+        dis = cv2.DISOpticalFlow_create(DIS_PRESETS[preset])
+        if refinement is not None:
+            dis.setVariationalRefinementIterations(int(refinement))
+        cache[key] = dis
+    return cache[key]
+
+
+@lru_cache(maxsize=1)
+def _flow_worker() -> ThreadPoolExecutor:
+    """The thread that computes the forward flow while the caller's computes the backward one:
+    DIS uses two cores poorly (3.3 ms on 2 threads against 4.4 on one, at 640×480), so the two
+    directions side by side save about 1 ms a frame (session 18)."""
+    return ThreadPoolExecutor(1, thread_name_prefix="torchtrack-flow")
+
+
+def _dis_flow(a: np.ndarray, b: np.ndarray, preset: str, refinement: int | None) -> np.ndarray:
+    return _dis(preset, refinement).calc(a, b, None)
 
 
 @lru_cache(maxsize=4)
@@ -268,9 +292,9 @@ def flow_maps(image: np.ndarray, prev: np.ndarray | None = None, config: Feature
             raise ValueError(f"previous frame is {pg.shape[1]}x{pg.shape[0]}, this one {W}x{H}")
         if cfg.flow_preset not in DIS_PRESETS:
             raise ValueError(f"unknown DIS preset '{cfg.flow_preset}' (known: {', '.join(DIS_PRESETS)})")
-        dis = _dis(cfg.flow_preset, cfg.flow_refinement)
-        fw = dis.calc(pg, grey, None)                                             # at prev pixels
-        bw = dis.calc(grey, pg, None)                                             # at this frame's pixels
+        job = _flow_worker().submit(_dis_flow, pg, grey, cfg.flow_preset, cfg.flow_refinement)
+        bw = _dis_flow(grey, pg, cfg.flow_preset, cfg.flow_refinement)           # at this frame's pixels
+        fw = job.result()                                                         # at prev pixels
         out_cur = _inconsistency(bw, fw, cfg.fb_threshold, cfg.fb_relative)
         # (Computing the outlier and discontinuity maps themselves at half resolution is 4 ms
         # faster but doubles the drift of tracking from the true pose: scripts/track_from_truth.py.)
@@ -305,6 +329,26 @@ def _colour_gradient(image: np.ndarray, cfg: FeatureConfig, kw: dict, k: int):
     return m * ex, m * ey
 
 
+def _smooth_gradient(grey: np.ndarray, cfg: FeatureConfig, kw: dict, k: int):
+    """(smooth, gx, gy, magnitude) (H, W) tensors of a grey uint8 image: the Gaussian-smoothed image
+    in [0, 1] and its normalised Sobel derivatives. On a CPU device with float32 maps they are
+    OpenCV's (``GaussianBlur`` with reflect-101 borders, kornia's ``reflect``; ``Sobel`` / 8 with
+    replicated borders, kornia's normalised Sobel): the same maps as kornia's
+    ``gaussian_blur2d`` and ``sobel`` to float rounding (tested), 2.4 against 3.7 ms at 640×480 on
+    2 cores (session 18). Elsewhere kornia's blur and ``sobel`` on the device."""
+    if torch.device(kw["device"]).type == "cpu" and kw["dtype"] == torch.float32:
+        g = cv2.multiply(grey, 1 / 255, dtype=cv2.CV_32F)
+        s = cv2.GaussianBlur(g, (k, k), cfg.sigma, sigmaY=cfg.sigma, borderType=cv2.BORDER_REFLECT_101)
+        gx = cv2.Sobel(s, cv2.CV_32F, 1, 0, ksize=3, scale=0.125, borderType=cv2.BORDER_REPLICATE)
+        gy = cv2.Sobel(s, cv2.CV_32F, 0, 1, ksize=3, scale=0.125, borderType=cv2.BORDER_REPLICATE)
+        return tuple(torch.from_numpy(a) for a in (s, gx, gy, cv2.magnitude(gx, gy)))
+    g = torch.from_numpy(grey.astype(np.float32) * np.float32(1 / 255)).to(**kw)[None, None]
+    smooth = kornia.filters.gaussian_blur2d(g, (k, k), (cfg.sigma, cfg.sigma))
+    grad = sobel(smooth)[0, 0]                                                  # (2, H, W)
+    gx, gy = grad[0], grad[1]
+    return smooth[0, 0], gx, gy, torch.sqrt(gx * gx + gy * gy)
+
+
 def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
                      config: FeatureConfig | None = None) -> FrameFeatures:
     """Descriptors of ``image`` (BGR or grey uint8 (H, W[, 3])), with flow from ``prev`` if given."""
@@ -313,15 +357,11 @@ def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
     grey = maps["grey"]
     H, W = grey.shape
     kw = dict(device=cfg.device, dtype=cfg.dtype)
-    g = torch.from_numpy(grey.astype(np.float32) * np.float32(1 / 255)).to(**kw)[None, None]
     k = _kernel(cfg.sigma)
-    smooth = kornia.filters.gaussian_blur2d(g, (k, k), (cfg.sigma, cfg.sigma))
+    smooth, gx, gy, mag = _smooth_gradient(grey, cfg, kw, k)
     if cfg.colour_edges and image.ndim == 3 and image.shape[2] == 3:
         gx, gy = _colour_gradient(image, cfg, kw, k)
-    else:
-        grad = sobel(smooth)[0, 0]                                                  # (2, H, W)
-        gx, gy = grad[0], grad[1]
-    mag = torch.sqrt(gx * gx + gy * gy)
+        mag = torch.sqrt(gx * gx + gy * gy)
     sub = mag[::4, ::4].reshape(-1)
     edge_scale = torch.kthvalue(sub, max(1, int(cfg.edge_quantile * sub.numel()))).values.clamp_min(1e-4)
     if "flow_fw" in maps:
@@ -330,4 +370,4 @@ def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
     else:                                                  # no flow: no outliers, every edge a boundary
         ffw = fbw = None
         outlier, mb = torch.zeros(H, W, **kw), torch.ones(H, W, **kw)
-    return FrameFeatures(smooth[0, 0], gx, gy, mag, edge_scale, outlier, mb, ffw, fbw, cfg)
+    return FrameFeatures(smooth, gx, gy, mag, edge_scale, outlier, mb, ffw, fbw, cfg)
