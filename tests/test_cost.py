@@ -115,6 +115,41 @@ def test_arm_across_the_torso_occludes_torso_nodes():
             assert under_arm.sum() == 0
 
 
+def test_flow_seen_drops_nodes_hidden_in_the_previous_pose():
+    """``CostConfig.flow_seen``: with the previous pose's arm across the torso, the torso nodes
+    the renderer shows under the arm get no flow weight (their previous image point shows the
+    arm's motion), the torso nodes in the clear keep the weight they have without the option,
+    and back-facing nodes get none."""
+    cam = Camera.default(320, 240)
+    m = BodyModel("human")
+    r = Renderer("human", cam, noise=0, blur=0, resolution_scale=1.5)
+    L = m.layout
+    xp = L.vector({"r_shoulder_flex": 60 * D, "r_shoulder_abd": -40 * D, "r_elbow_flex": 30 * D, "root_tz": 3.5})
+    x = L.vector({"r_shoulder_flex": 64 * D, "r_shoulder_abd": -40 * D, "r_elbow_flex": 30 * D, "root_tz": 3.5})
+    f = compute_features(r.render(x).image, r.render(xp).image)
+    plain = Objective(m, cam, f, x_prev=xp[None])
+    seen = Objective(m, cam, f, CostConfig(flow_seen=True), x_prev=xp[None])
+    names = m.part_names
+    arm = [names.index(p) for p in ("r_upper_arm", "r_forearm", "r_hand")]
+    st = m(xp[None])
+    uv, _ = cam.project(st.nodes)
+    front = ~back_facing(st.nodes, st.normals, cam.center)[0]
+    pu = uv[0].round().long().numpy()
+    ok = (pu[:, 0] > 1) & (pu[:, 0] < 318) & (pu[:, 1] > 1) & (pu[:, 1] < 238)
+    part = r.render(xp).part
+    win = np.stack([part[np.clip(pu[:, 1] + dy, 0, 239), np.clip(pu[:, 0] + dx, 0, 319)]
+                    for dy in (-2, 0, 2) for dx in (-2, 0, 2)], 1)
+    torso = ((m.node_part == names.index("torso")) & front).numpy() & ok
+    under = torch.from_numpy(np.isin(win, arm).all(1) & torso)
+    clear = torch.from_numpy((win == names.index("torso")).all(1) & torso)
+    assert under.sum() >= 5 and clear.sum() > 10
+    cp, cs = plain.flow_conf[0], seen.flow_conf[0]
+    assert float(cp[under].mean()) > 0.5                       # without the option they read the arm's flow
+    assert float(cs[under].max()) == 0.0
+    assert torch.equal(cs[clear], cp[clear])
+    assert float(cs[~front].abs().max()) == 0.0
+
+
 # ------------------------------------------------------------------------ motion boundary
 def test_motion_boundary_of_a_moving_textured_square():
     rng = np.random.default_rng(0)
@@ -392,6 +427,41 @@ def test_flow_only_cost_and_fit(scene):
     before = (uv(xp[None]) - truth).norm(dim=-1).mean()
     after = (uv(res.x) - truth).norm(dim=-1).mean()
     assert float(after) < 0.5 * float(before), (float(before), float(after))
+
+
+def test_part_support_and_flow_gate(scene):
+    """``part_support``: on the rendered pose the parts are seen in the edges (relative support
+    near 1 for most), and a forearm turned 40° off its limb loses much of its support while the
+    other parts keep theirs. ``flow_gate`` weighs each previous part's nodes in the flow term: all ones is the
+    ungated term, zeros on one part give the term of the other parts' nodes alone (the term
+    summed by hand over the nodes of the other parts)."""
+    m, cam, f, xp, x = scene
+    L, P = m.layout, len(m.part_names)
+    obj = Objective(m, cam, f, x_prev=xp[None])
+    off = x.clone()
+    off[L.names.index("l_elbow_flex")] += 40 * D
+    s = obj.part_support(torch.stack([x, off]))
+    fa = m.part_names.index("l_forearm")
+    assert s.shape == (2, P) and bool(((s >= 0) & (s <= 1)).all())
+    assert float(s[0].median()) > 0.9 and float(s[0, fa]) > 0.6, s[0]
+    assert float(s[1, fa]) < 0.6 * float(s[0, fa]), s[:, fa]
+    others = [i for i in range(P) if i not in (fa, m.part_names.index("l_hand"))]
+    assert float((s[1, others] - s[0, others]).abs().max()) < 0.25
+    plain = obj.evaluate(x[None]).terms["flow"]
+    ones = Objective(m, cam, f, x_prev=xp[None], flow_gate=torch.ones(1, P)).evaluate(x[None]).terms["flow"]
+    assert torch.allclose(plain, ones)
+    gate = torch.ones(1, P)
+    gate[0, fa] = 0
+    gated = Objective(m, cam, f, x_prev=xp[None], flow_gate=gate).evaluate(x[None])
+    ev = obj.evaluate(x[None])
+    keep = m.node_part != fa
+    uv, _ = cam.project(m(x[None]).nodes)
+    vis = ev.visibility.interior[0] & keep
+    res = obj.flow_target[0, vis] - uv[0, vis]
+    rho = obj.rho_f((res * res).sum(-1), obj.cfg.sigma_flow, obj.cfg.nu).rho
+    want = (0.5 * obj.cfg.flow_weight * obj.flow_conf[0, vis] * rho).sum() / m.n_nodes
+    assert float(gated.terms["flow"][0]) < float(plain[0])
+    assert torch.allclose(gated.terms["flow"][0], want, rtol=1e-5)
 
 
 def test_batch_edge_only_and_terms(scene):

@@ -212,6 +212,51 @@ def test_flow_proposal_replaces_the_last_row(body_seq):
     assert "source" not in MultipleHypothesisTracker(m, seq.camera, cfg).step(start.clone(), feats).extra
 
 
+def test_flow_support_gates_the_next_frame(body_seq):
+    """``flow_support`` γ: after a frame the tracker holds, per kept row, the edge support of the
+    optimum it was drawn from (``Objective.part_support``) to the power γ; the next frame's flow
+    term is weighed by it (a different optimum than without it); a first frame (no previous
+    pose) uses none, and γ = 0 keeps none."""
+    from torchtrack.cost import Objective
+    from torchtrack.data.sequence import Sequence
+    from torchtrack.image import compute_features
+    from torchtrack.track import MHTConfig, MultipleHypothesisTracker
+    from torchtrack.track.hypotheses import carry
+    from torchtrack.track.run import track_sequence
+    seq = Sequence(body_seq)
+    m = BodyModel("human")
+    start = _distinct_starts(body_seq, m, 3, 0.03, seed=1)
+    f1, f2 = compute_features(seq.frame(1), seq.frame(0)), compute_features(seq.frame(2), seq.frame(1))
+    cfg = dict(hypotheses=3, directions=1, iterations=2, velocity=0)
+    gated = MultipleHypothesisTracker(m, seq.camera, MHTConfig(**cfg, flow_support=2.0))
+    plain = MultipleHypothesisTracker(m, seq.camera, MHTConfig(**cfg))
+    with pytest.raises(InputError, match="--flow-support"):
+        track_sequence(body_seq, frames="0:2", flow_support=-1.0, progress=False)
+    r = gated.step(start.clone(), f1, prev_pool=start.clone())
+    want = Objective(m, seq.camera, f1).part_support(r.x)[r.extra["parent"]] ** 2
+    assert gated.flow_gate.shape == (3, len(m.part_names)) and torch.allclose(gated.flow_gate, want)
+    assert plain.step(start.clone(), f1, prev_pool=start.clone()).x.shape == r.x.shape and plain.flow_gate is None
+    pool, prev, _ = carry(m.layout, r, start)
+    assert float(gated.flow_gate.min()) < 1          # some part is weighed down
+    a = gated.step(pool.clone(), f2, prev_pool=prev.clone())
+    b = plain.step(pool.clone(), f2, prev_pool=prev.clone())
+    assert not torch.allclose(a.x, b.x)
+
+
+def test_track_cli_flow_options(body_seq, tmp_path):
+    """``track --flow-seen --flow-support G`` reach the tracker and are recorded in the result's
+    settings; a negative G is one clear error, exit status 2, no result written."""
+    from torchtrack.cli import main
+    out = tmp_path / "r.json"
+    assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--iterations", "2", "--frames", "0:3",
+                 "--flow-seen", "--flow-support", "1.5"]) == 0
+    st = json.loads(out.read_text())["settings"]
+    assert st["flow_seen"] is True and st["flow_support"] == 1.5
+    bad = tmp_path / "bad.json"
+    assert main(["track", str(body_seq), "--out", str(bad), "--quiet", "--frames", "0:2", "--flow-support", "-1"]) == 2
+    assert not bad.exists()
+
+
 def test_flow_refinement_reaches_dis(body_seq):
     """``flow_refinement`` sets DIS's variational refinement: 0 leaves the medium preset's patch
     flow unsmoothed (a different field), None keeps the preset's own (the same field as before)."""

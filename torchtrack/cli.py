@@ -227,7 +227,8 @@ def cmd_track(args) -> int:
                          proportions=_proportions(args.proportions), proportions_source=args.proportions,
                          pf_start=args.pf_start, max_size=args.max_size, size_prior=args.size_prior,
                          sample_metric=args.sample_metric, min_joint_separation=args.min_joint_separation,
-                         estimate=args.estimate, flow_proposal=args.flow_proposal, fb_relative=args.fb_relative)
+                         estimate=args.estimate, flow_proposal=args.flow_proposal, fb_relative=args.fb_relative,
+                         flow_support=args.flow_support, flow_seen=args.flow_seen)
     write_result(res, args.out)
     t = res["time_per_frame"]
     print(json.dumps({"result": str(args.out), "model": res["model"], "frames": len(t),
@@ -446,6 +447,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--flow-proposal", type=int, default=0,
                    help="mht: the pool's last row is replaced each frame by its first fitted to the observed flow "
                         "alone for this many iterations (0: none, the paper)")
+    p.add_argument("--flow-support", type=float, default=0.0,
+                   help="mht: the flow term weighs each body part by its edge support in the previous frame "
+                        "to this power, so that a part that lost its limb is not held there by the flow "
+                        "(0: off, the paper)")
+    p.add_argument("--flow-seen", action="store_true",
+                   help="the flow term keeps only the nodes that were visible in the previous pose (a node "
+                        "hidden there reads its occluder's flow)")
     p.add_argument("--fb-relative", type=float, default=None,
                    help="alpha of a forward-backward flow threshold that grows with the motion (Sundaram et al. "
                         "2010): 1 - exp(-e^2 / (1 + alpha (|w|^2 + |w'|^2))) (default 0.03; 0: a fixed 1 px)")

@@ -61,6 +61,9 @@ class CostConfig:
         edge_threshold: minimum candidate strength (units of the frame's edge scale).
         mb_floor: β, weight of an edge off any motion boundary (1: ignore the map).
         robust_flow, sigma_flow: ρ and σ (pixels) of the flow term; flow_weight: λ_f.
+        flow_seen: the flow term keeps only nodes that were visible in the previous pose
+            (front-facing, in the image, not occluded by another part, not buried): a node hidden
+            there has no flow of its own at its previous image point, only the occluder's.
         nu_bf: a back-facing node costs nu_bf · ν_node, where ν_node = ρ_out / 2 is the cost of an
             unmatched node (the outlier level of eq. 5; for Leclerc ν_node ≈ ν/2). Eq. 5 has
             ν_bf = ν; the default 0.05 is about the cost of a well-matched visible node, so that the
@@ -91,6 +94,7 @@ class CostConfig:
     robust_flow: str = "lorentzian"
     sigma_flow: float = 3.0
     flow_weight: float = 0.5
+    flow_seen: bool = False
     nu_bf: float = 0.05
     k_occ: float = 0.1
     occlusion_scale: float = 0.25
@@ -186,7 +190,7 @@ class Objective:
 
     def __init__(self, model: BodyModel, camera: Camera, features: FrameFeatures, config: CostConfig | None = None,
                  x_prev: torch.Tensor | None = None, prior_mean: torch.Tensor | None = None,
-                 prior_precision: torch.Tensor | None = None):
+                 prior_precision: torch.Tensor | None = None, flow_gate: torch.Tensor | None = None):
         self.model, self.camera, self.features = model, camera.to(dtype=model.dtype, device=model.device), features
         self.cfg = config or CostConfig()
         self.rho = robust(self.cfg.robust)
@@ -202,9 +206,17 @@ class Objective:
         self.evaluations = 0          # hypotheses evaluated so far (a pool of B counts B), for budgets
         if x_prev is not None and features.has_flow:
             with torch.no_grad():
-                uvp, _ = self.camera.project(model(x_prev.to(**kw)).nodes)          # (Bp, N, 2)
-            self.prev_uv = uvp
-            self.flow_target, self.flow_conf = features.flow_consistency(uvp)
+                xp = x_prev.to(**kw)
+                sp = model(xp)
+                uvp, dp = self.camera.project(sp.nodes)                                # (Bp, N, 2)
+                self.prev_uv = uvp
+                self.flow_target, self.flow_conf = features.flow_consistency(uvp)
+                if self.cfg.flow_seen:               # only nodes the previous pose showed
+                    vp = node_visibility(sp.nodes, sp.normals, uvp, dp, model, self.camera, self.cfg.occlusion_scale,
+                                         self.cfg.occlusion_tol, model.inside_neighbours(xp, sp))
+                    self.flow_conf = self.flow_conf * (vp.interior | vp.contour).to(self.flow_conf)
+            if flow_gate is not None:                # (Bp, P): each previous part's weight in the flow term
+                self.flow_conf = self.flow_conf * flow_gate.to(**kw).index_select(1, model.node_part)
 
     # ------------------------------------------------------------------ prior
     def prior(self, x: torch.Tensor) -> torch.Tensor:
@@ -237,6 +249,21 @@ class Objective:
             g = g + self.prior_precision * d
             h = h + self.prior_precision.expand_as(x)
         return (f, g, h) if value else (g, h)
+
+    def part_support(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, P) how well each part of x (B, D) is seen in this frame's edges: the mean over the
+        part's occluding-contour points of the probability that the point is matched to an edge
+        candidate (1 − π₀ of the soft assignment), relative to the hypothesis's mean over all its
+        contour points and capped at 1; 1 for a part with no contour point."""
+        ev = self.evaluate(x, edge_only=True)
+        blk, B, P = ev.edge, x.shape[0], len(self.model.part_names)
+        matched = blk.assoc.per_node(blk.coeff)                                      # (K,)
+        idx = blk.rim.batch * P + blk.rim.part
+        s = x.new_zeros(B * P).index_add_(0, idx, matched).view(B, P)
+        c = x.new_zeros(B * P).index_add_(0, idx, torch.ones_like(matched)).view(B, P)
+        mean = s.sum(1, keepdim=True) / c.sum(1, keepdim=True).clamp_min(1)
+        rel = (s / c.clamp_min(1)) / mean.clamp_min(1e-6)
+        return torch.where(c > 0, rel.clamp(max=1.0), torch.ones_like(rel))
 
     # --------------------------------------------------------------- the cost
     def __call__(self, x: torch.Tensor, edge_only: bool = False) -> torch.Tensor:

@@ -67,6 +67,9 @@ class MHTConfig:
     flow_proposal: int = 0       # > 0: the pool's last (worst) row is replaced, before the optimiser, by
                                  # its first row fitted to the observed flow alone for this many
                                  # iterations (a data-driven proposal; 0: none, as the paper)
+    flow_support: float = 0.0    # γ > 0: the flow term of the next frame weighs each part by its edge
+                                 # support on this frame (``Objective.part_support``) to the power γ,
+                                 # so a part that has lost its limb is not held there by the flow (0: off)
 
 
 @dataclass
@@ -212,6 +215,7 @@ class MultipleHypothesisTracker:
         self.lower, self.upper = L.lower.to(**kw), L.upper.to(**kw)
         self.metric = L.metric(**kw)
         self.wf = self.metric[self.free.to(model.device)]
+        self.flow_gate = None        # (k, P) with ``flow_support``: the next pool's per-part flow weights
 
     def step(self, pool: torch.Tensor, features, prev_pool: torch.Tensor | None = None,
              pool_score: torch.Tensor | None = None) -> FrameResult:
@@ -234,11 +238,18 @@ class MultipleHypothesisTracker:
             if pool_score is not None and pool_score.shape[0] == k:
                 pool_score = pool_score[source]
         prec = dynamics_precision(self.metric, self.free, cfg.dynamics, m.n_nodes)
+        gate = self.flow_gate
+        if prev_pool is None or gate is None or gate.shape[0] != prev_pool.shape[0]:
+            gate = None
+        elif source is not None:
+            gate = gate[source]
         obj = Objective(m, self.camera, features, self.cost_cfg, x_prev=prev_pool,
-                        prior_mean=None if prec is None else pool, prior_precision=prec)
+                        prior_mean=None if prec is None else pool, prior_precision=prec, flow_gate=gate)
         res = minimize(BodyProblem(obj), pool, self.lower, self.upper, self.metric, self.free,
                        OptimOptions(max_iter=cfg.iterations))
         x, cost = res.x, res.cost
+        support = obj.part_support(x) ** cfg.flow_support if cfg.flow_support > 0 else None
+        self.flow_gate = None
         acc = cost if pool_score is None or not cfg.memory else cfg.memory * pool_score.to(cost) + cost
         if prec is not None:                     # σ's and sample scores from the image alone
             res.H = res.H - torch.diag_embed(prec[self.free.to(prec.device)]).unsqueeze(0)
@@ -284,6 +295,8 @@ class MultipleHypothesisTracker:
         # but a jump's own pose (its nodes lie elsewhere on the limb than its parent's)
         own = (keep >= n_regular) if cfg.sample_flow_from == "parent" else torch.ones_like(keep, dtype=torch.bool)
         prev = torch.where(own.unsqueeze(-1), samples[keep], x[parent[keep]])
+        if support is not None:
+            self.flow_gate = support[parent[keep]]          # the parts of each kept row's previous pose
         extra = {"samples": samples.shape[0], "evaluations": obj.evaluations + fevals,
                  "next_score": acc[parent[keep]], "prev": prev, "parent": parent[keep]}
         if source is not None:

@@ -169,7 +169,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
                    flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float | None = None, memory: float = 0.0, jumps: int = 0,
                    flow_proposal: int = 0, fb_relative: float | None = None, estimate: str = "frame",
-                   sample_flow_from: str = "parent",
+                   sample_flow_from: str = "parent", flow_support: float = 0.0, flow_seen: bool = False,
                    pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
                    k_occ: float | None = None, upright_sigma: float | None = None,
                    track_upright_sigma: float | None = None,
@@ -224,6 +224,10 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     (``FeatureConfig.fb_relative``; default ``FB_RELATIVE`` = 0.03; 0: a fixed 1 px, the paper's).
     ``sample_flow_from``: whose image points a kept sample's flow term moves (``parent``, its
     optimum; ``own``, its own pose; ``MHTConfig.sample_flow_from``).
+    ``flow_support``: mht's flow term weighs each part of a hypothesis's previous pose by that
+    part's edge support there to this power (``MHTConfig.flow_support``; 0: off).
+    ``flow_seen``: the flow term keeps only the nodes the previous pose showed
+    (``CostConfig.flow_seen``; or ``cost``'s).
     ``flow_preset`` / ``flow_refinement``: the DIS optical flow (``FLOW_DEFAULTS`` per model kind
     when the preset is not given: a body ``medium`` without variational refinement, an arm
     ``ultrafast``; a preset given alone keeps its own refinement)."""
@@ -238,6 +242,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--estimate", estimate in ESTIMATES, estimate),
               ("--sample-flow-from", sample_flow_from in ("parent", "own"), sample_flow_from),
               ("--flow-proposal", flow_proposal >= 0, flow_proposal),
+              ("--flow-support", flow_support >= 0, flow_support),
               ("--fb-relative", fb_relative is None or fb_relative >= 0, fb_relative),
               ("--flow-preset", flow_preset in (None, "ultrafast", "fast", "medium"), flow_preset),
               ("--flow-refinement", flow_refinement is None or flow_refinement >= 0, flow_refinement),
@@ -306,6 +311,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         cost = replace(cost, pose_sigma=pose_sigma)
     if k_occ is not None:
         cost = replace(cost, k_occ=k_occ)
+    if flow_seen:
+        cost = replace(cost, flow_seen=True)
     if track_upright_sigma is not None:
         cost = replace(cost, upright_sigma=track_upright_sigma)
     # the initialisation's cost: an arm's takes the tracking k, a body's keeps the defaults (k = 0.1)
@@ -314,7 +321,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
                     dynamics=dynamics, memory=memory, jumps=jumps, flow_proposal=flow_proposal,
-                    sample_flow_from=sample_flow_from,
+                    sample_flow_from=sample_flow_from, flow_support=flow_support,
                     sample_metric=sample_metric or SAMPLE_METRIC_DEFAULTS[kind],
                     min_joint_separation=float(JOINT_SEPARATION_DEFAULTS[kind] if min_joint_separation is None
                                                else min_joint_separation))
@@ -348,7 +355,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "flow_preset": flow_preset, "flow_refinement": flow_refinement,
                         "colour_edges": bool(colour_edges), "dynamics": dynamics, "memory": memory, "jumps": jumps,
                         "flow_proposal": flow_proposal, "fb_relative": fcfg.fb_relative, "estimate": estimate,
-                        "sample_flow_from": sample_flow_from,
+                        "sample_flow_from": sample_flow_from, "flow_support": flow_support,
+                        "flow_seen": cost.flow_seen,
                         "sample_metric": cfg.sample_metric, "min_joint_separation": cfg.min_joint_separation,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
@@ -359,7 +367,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     if particle:
         out["settings"].update(particles=pcfg.particles, layers=layers if method == "apf" else 1,
                                survival=survival, diffusion=diffusion, velocity=0.0, start=pf_start)
-        for key in ("directions", "factor", "sample_metric", "min_joint_separation"):   # mht's alone
+        for key in ("directions", "factor", "sample_metric", "min_joint_separation", "flow_support"):   # mht's alone
             out["settings"].pop(key)
     out["evaluations_per_frame"] = []
     writer = None
