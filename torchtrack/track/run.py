@@ -90,7 +90,7 @@ def tracking_cost(kind: str, **fields) -> CostConfig:
     defaults above (``POSE_DEFAULTS``, ``OCCLUSION_DEFAULTS``, ``FLOW_SIGMA_DEFAULTS``), then
     ``fields`` over them."""
     return CostConfig(**{"pose_sigma": POSE_DEFAULTS[kind], "k_occ": OCCLUSION_DEFAULTS[kind],
-                         "sigma_flow": FLOW_SIGMA_DEFAULTS[kind], **fields})
+                         "sigma_flow": FLOW_SIGMA_DEFAULTS[kind], "flow_seen": FLOW_SEEN, **fields})
 
 # frames with a longer side above this are tracked resampled to it (``track_sequence(max_size=)``;
 # 0: at their own size). Off by default: on five motion-capture clips rendered at 1280x960, tracking
@@ -122,6 +122,13 @@ DYNAMICS = 1.0
 # 17, three runs per set (README, *Session 17*): the arm seeds 70.0 → 51.5 mm, 9.66 → 4.90 px; the
 # foreign bodies 146.1 → 143.2 mm, 14.43 → 13.12 px; the body experiment's seeds level.
 FB_RELATIVE = 0.03
+
+# the flow term keeps only the nodes the previous pose showed (``CostConfig.flow_seen``: a node hidden
+# there reads its occluder's flow at its previous image point), for tracking; ``CostConfig``'s own
+# default stays the paper's every node. Session 18 (README, *Session 18*): the arm seeds over four
+# click sets 58.0 → 49.1 mm, 6.38 → 4.23 px (the lost seed better from all four); the body
+# experiment's seeds and the foreign bodies level over two.
+FLOW_SEEN = True
 # the metric of the eigenproblem whose most uncertain directions mht samples
 # (``MHTConfig.sample_metric``; ``track --sample-metric``; ``layout`` is the paper's) and the
 # separation of the kept hypotheses' 3D joints (``MHTConfig.min_joint_separation``, metres RMS;
@@ -169,7 +176,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    samples: int = 3, css_scale: float = 4.0, init_cache: dict | None = None,
                    flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float | None = None, memory: float = 0.0, jumps: int = 0,
                    flow_proposal: int = 0, fb_relative: float | None = None, estimate: str = "frame",
-                   sample_flow_from: str = "parent", flow_support: float = 0.0, flow_seen: bool = False,
+                   sample_flow_from: str = "parent", flow_support: float = 0.0, flow_seen: bool | None = None,
                    pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
                    k_occ: float | None = None, upright_sigma: float | None = None,
                    track_upright_sigma: float | None = None,
@@ -227,7 +234,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``flow_support``: mht's flow term weighs each part of a hypothesis's previous pose by that
     part's edge support there to this power (``MHTConfig.flow_support``; 0: off).
     ``flow_seen``: the flow term keeps only the nodes the previous pose showed
-    (``CostConfig.flow_seen``; or ``cost``'s).
+    (``CostConfig.flow_seen``; default ``FLOW_SEEN`` = True, or ``cost``'s; False: every node, the paper).
     ``flow_preset`` / ``flow_refinement``: the DIS optical flow (``FLOW_DEFAULTS`` per model kind
     when the preset is not given: a body ``medium`` without variational refinement, an arm
     ``ultrafast``; a preset given alone keeps its own refinement)."""
@@ -311,8 +318,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         cost = replace(cost, pose_sigma=pose_sigma)
     if k_occ is not None:
         cost = replace(cost, k_occ=k_occ)
-    if flow_seen:
-        cost = replace(cost, flow_seen=True)
+    if flow_seen is not None:
+        cost = replace(cost, flow_seen=bool(flow_seen))
     if track_upright_sigma is not None:
         cost = replace(cost, upright_sigma=track_upright_sigma)
     # the initialisation's cost: an arm's takes the tracking k, a body's keeps the defaults (k = 0.1)
