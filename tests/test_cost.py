@@ -271,6 +271,9 @@ def test_cpu_descriptors_match_kornia():
     ref = _smooth_gradient(grey, cfg, dict(device="cpu", dtype=torch.float64), k)   # the kornia path
     for a, b in zip(ref, want):
         assert torch.allclose(a, b, atol=1e-6)
+    for dtype in (torch.float32, torch.float64):                 # the smoothed image alone (colour edges)
+        alone = _smooth_gradient(grey, cfg, dict(device="cpu", dtype=dtype), k, gradient=False)
+        assert alone[1:] == (None, None, None) and torch.allclose(alone[0].double(), want[0], atol=2e-6)
     a, b = procedural_background(160, 120, 1), procedural_background(160, 120, 2)
     m = flow_maps(b, a, cfg)
     ga, gb = (cv2.cvtColor(i, cv2.COLOR_BGR2GRAY) for i in (a, b))

@@ -329,21 +329,26 @@ def _colour_gradient(image: np.ndarray, cfg: FeatureConfig, kw: dict, k: int):
     return m * ex, m * ey
 
 
-def _smooth_gradient(grey: np.ndarray, cfg: FeatureConfig, kw: dict, k: int):
+def _smooth_gradient(grey: np.ndarray, cfg: FeatureConfig, kw: dict, k: int, gradient: bool = True):
     """(smooth, gx, gy, magnitude) (H, W) tensors of a grey uint8 image: the Gaussian-smoothed image
-    in [0, 1] and its normalised Sobel derivatives. On a CPU device with float32 maps they are
-    OpenCV's (``GaussianBlur`` with reflect-101 borders, kornia's ``reflect``; ``Sobel`` / 8 with
-    replicated borders, kornia's normalised Sobel): the same maps as kornia's
-    ``gaussian_blur2d`` and ``sobel`` to float rounding (tested), 2.4 against 3.7 ms at 640×480 on
-    2 cores (session 18). Elsewhere kornia's blur and ``sobel`` on the device."""
+    in [0, 1] and its normalised Sobel derivatives (with ``gradient`` False, the smoothed image and
+    three Nones). On a CPU device with float32 maps they are OpenCV's (``GaussianBlur`` with
+    reflect-101 borders, kornia's ``reflect``; ``Sobel`` / 8 with replicated borders, kornia's
+    normalised Sobel): the same maps as kornia's ``gaussian_blur2d`` and ``sobel`` to float
+    rounding (tested), 1.4 against 3.7 ms at 640×480 on 2 cores (session 18). Elsewhere kornia's
+    blur and ``sobel`` on the device."""
     if torch.device(kw["device"]).type == "cpu" and kw["dtype"] == torch.float32:
         g = cv2.multiply(grey, 1 / 255, dtype=cv2.CV_32F)
         s = cv2.GaussianBlur(g, (k, k), cfg.sigma, sigmaY=cfg.sigma, borderType=cv2.BORDER_REFLECT_101)
+        if not gradient:
+            return torch.from_numpy(s), None, None, None
         gx = cv2.Sobel(s, cv2.CV_32F, 1, 0, ksize=3, scale=0.125, borderType=cv2.BORDER_REPLICATE)
         gy = cv2.Sobel(s, cv2.CV_32F, 0, 1, ksize=3, scale=0.125, borderType=cv2.BORDER_REPLICATE)
         return tuple(torch.from_numpy(a) for a in (s, gx, gy, cv2.magnitude(gx, gy)))
     g = torch.from_numpy(grey.astype(np.float32) * np.float32(1 / 255)).to(**kw)[None, None]
     smooth = kornia.filters.gaussian_blur2d(g, (k, k), (cfg.sigma, cfg.sigma))
+    if not gradient:
+        return smooth[0, 0], None, None, None
     grad = sobel(smooth)[0, 0]                                                  # (2, H, W)
     gx, gy = grad[0], grad[1]
     return smooth[0, 0], gx, gy, torch.sqrt(gx * gx + gy * gy)
@@ -358,8 +363,9 @@ def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
     H, W = grey.shape
     kw = dict(device=cfg.device, dtype=cfg.dtype)
     k = _kernel(cfg.sigma)
-    smooth, gx, gy, mag = _smooth_gradient(grey, cfg, kw, k)
-    if cfg.colour_edges and image.ndim == 3 and image.shape[2] == 3:
+    colour = cfg.colour_edges and image.ndim == 3 and image.shape[2] == 3
+    smooth, gx, gy, mag = _smooth_gradient(grey, cfg, kw, k, gradient=not colour)
+    if colour:
         gx, gy = _colour_gradient(image, cfg, kw, k)
         mag = torch.sqrt(gx * gx + gy * gy)
     sub = mag[::4, ::4].reshape(-1)
