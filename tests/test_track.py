@@ -241,6 +241,9 @@ def test_flow_support_gates_the_next_frame(body_seq):
     a = gated.step(pool.clone(), f2, prev_pool=prev.clone())
     b = plain.step(pool.clone(), f2, prev_pool=prev.clone())
     assert not torch.allclose(a.x, b.x)
+    assert gated.flow_gate is not None              # held from that frame, but a frame without a
+    c, d = gated.step(pool.clone(), f2), plain.step(pool.clone(), f2)      # previous pose has no flow term
+    assert torch.allclose(c.x, d.x)
 
 
 def test_track_cli_flow_options(body_seq, tmp_path):
