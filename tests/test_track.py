@@ -247,19 +247,22 @@ def test_flow_support_gates_the_next_frame(body_seq):
 
 
 def test_track_cli_flow_options(body_seq, tmp_path):
-    """``track --no-flow-seen --flow-support G`` reach the tracker and are recorded in the result's
-    settings (``flow_seen`` is on by default, ``run.FLOW_SEEN``); a negative G is one clear error,
-    exit status 2, no result written."""
+    """``track --flow-seen --flow-support G`` and ``--no-flow-seen`` reach the tracker and are
+    recorded in the result's settings (``flow_seen`` defaults per model kind, ``run.FLOW_SEEN``: on
+    for an arm, off for a body); a negative G is one clear error, exit status 2, no result written."""
     from torchtrack.cli import main
-    from torchtrack.track.run import FLOW_SEEN, tracking_cost
-    assert FLOW_SEEN and tracking_cost("arm").flow_seen and tracking_cost("human").flow_seen
+    from torchtrack.track.run import tracking_cost
+    assert tracking_cost("arm").flow_seen and not tracking_cost("human").flow_seen
     out = tmp_path / "r.json"
     assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--iterations", "2", "--frames", "0:3",
-                 "--no-flow-seen", "--flow-support", "1.5"]) == 0
+                 "--flow-seen", "--flow-support", "1.5"]) == 0
     st = json.loads(out.read_text())["settings"]
-    assert st["flow_seen"] is False and st["flow_support"] == 1.5
+    assert st["flow_seen"] is True and st["flow_support"] == 1.5
     assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--iterations", "2", "--frames", "0:2"]) == 0
-    assert json.loads(out.read_text())["settings"]["flow_seen"] is True
+    assert json.loads(out.read_text())["settings"]["flow_seen"] is False
+    assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--iterations", "2", "--frames", "0:2",
+                 "--model", "arm", "--no-flow-seen"]) == 0
+    assert json.loads(out.read_text())["settings"]["flow_seen"] is False
     bad = tmp_path / "bad.json"
     assert main(["track", str(body_seq), "--out", str(bad), "--quiet", "--frames", "0:2", "--flow-support", "-1"]) == 2
     assert not bad.exists()

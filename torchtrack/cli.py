@@ -453,8 +453,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(0: off, the paper)")
     p.add_argument("--flow-seen", action=argparse.BooleanOptionalAction, default=None,
                    help="the flow term keeps only the nodes that were visible in the previous pose (a node "
-                        "hidden there reads its occluder's flow); the default; --no-flow-seen: every node, "
-                        "the paper")
+                        "hidden there reads its occluder's flow; default: on for an arm, off for a body); "
+                        "--no-flow-seen: every node, the paper")
     p.add_argument("--fb-relative", type=float, default=None,
                    help="alpha of a forward-backward flow threshold that grows with the motion (Sundaram et al. "
                         "2010): 1 - exp(-e^2 / (1 + alpha (|w|^2 + |w'|^2))) (default 0.03; 0: a fixed 1 px)")

@@ -90,7 +90,7 @@ def tracking_cost(kind: str, **fields) -> CostConfig:
     defaults above (``POSE_DEFAULTS``, ``OCCLUSION_DEFAULTS``, ``FLOW_SIGMA_DEFAULTS``), then
     ``fields`` over them."""
     return CostConfig(**{"pose_sigma": POSE_DEFAULTS[kind], "k_occ": OCCLUSION_DEFAULTS[kind],
-                         "sigma_flow": FLOW_SIGMA_DEFAULTS[kind], "flow_seen": FLOW_SEEN, **fields})
+                         "sigma_flow": FLOW_SIGMA_DEFAULTS[kind], "flow_seen": FLOW_SEEN[kind], **fields})
 
 # frames with a longer side above this are tracked resampled to it (``track_sequence(max_size=)``;
 # 0: at their own size). Off by default: on five motion-capture clips rendered at 1280x960, tracking
@@ -123,12 +123,13 @@ DYNAMICS = 1.0
 # foreign bodies 146.1 → 143.2 mm, 14.43 → 13.12 px; the body experiment's seeds level.
 FB_RELATIVE = 0.03
 
-# the flow term keeps only the nodes the previous pose showed (``CostConfig.flow_seen``: a node hidden
-# there reads its occluder's flow at its previous image point), for tracking; ``CostConfig``'s own
-# default stays the paper's every node. Session 18 (README, *Session 18*): the arm seeds over four
-# click sets 58.0 → 49.1 mm, 6.38 → 4.23 px (the lost seed better from all four); the body
-# experiment's seeds and the foreign bodies level over two.
-FLOW_SEEN = True
+# whether the flow term keeps only the nodes the previous pose showed (``CostConfig.flow_seen``: a
+# node hidden there reads its occluder's flow at its previous image point), per model kind, for
+# tracking; ``CostConfig``'s own default stays the paper's every node. Session 18 (README, *Session
+# 18*): the arm seeds over four click sets 58.0 → 49.1 mm, 6.38 → 4.23 px (the lost seed better from
+# all four); for a body level on three sets (the body experiment's seeds, the foreign bodies,
+# heldout) and worse on one run of ``ten``'s bodies (130.7 → 136.7 mm, 8.15 → 8.91 px): off there.
+FLOW_SEEN = {"arm": True, "human": False}
 # the metric of the eigenproblem whose most uncertain directions mht samples
 # (``MHTConfig.sample_metric``; ``track --sample-metric``; ``layout`` is the paper's) and the
 # separation of the kept hypotheses' 3D joints (``MHTConfig.min_joint_separation``, metres RMS;
@@ -234,7 +235,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``flow_support``: mht's flow term weighs each part of a hypothesis's previous pose by that
     part's edge support there to this power (``MHTConfig.flow_support``; 0: off).
     ``flow_seen``: the flow term keeps only the nodes the previous pose showed
-    (``CostConfig.flow_seen``; default ``FLOW_SEEN`` = True, or ``cost``'s; False: every node, the paper).
+    (``CostConfig.flow_seen``; default ``FLOW_SEEN`` per model kind, on for an arm and off for a body,
+    or ``cost``'s; False: every node, the paper).
     ``flow_preset`` / ``flow_refinement``: the DIS optical flow (``FLOW_DEFAULTS`` per model kind
     when the preset is not given: a body ``medium`` without variational refinement, an arm
     ``ultrafast``; a preset given alone keeps its own refinement)."""
