@@ -281,6 +281,33 @@ def test_cpu_descriptors_match_kornia():
     assert np.array_equal(m["flow_bw"], _dis("ultrafast").calc(gb, ga, None))
 
 
+def _child_flow(q):
+    from torchtrack.image import flow_maps
+    a, b = procedural_background(64, 48, 1), procedural_background(64, 48, 2)
+    q.put(float(np.abs(flow_maps(b, a)["flow_fw"]).sum()))
+
+
+def test_flow_in_a_forked_child():
+    """A child forked after the parent computed flow (its flow thread does not survive the fork)
+    computes flow too, the parent's field, instead of waiting forever on the parent's thread."""
+    import multiprocessing as mp
+    from torchtrack.image import flow_maps
+    if "fork" not in mp.get_all_start_methods():
+        pytest.skip("no fork start method on this platform")
+    a, b = procedural_background(64, 48, 1), procedural_background(64, 48, 2)
+    want = float(np.abs(flow_maps(b, a)["flow_fw"]).sum())
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_child_flow, args=(q,))
+    p.start()
+    p.join(60)
+    alive = p.is_alive()
+    if alive:
+        p.kill()
+    assert not alive and p.exitcode == 0
+    assert abs(q.get(timeout=5) - want) < 1e-3 * max(1.0, want)
+
+
 def test_features_without_flow():
     img = procedural_background(160, 120, 2)
     f = compute_features(img)

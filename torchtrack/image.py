@@ -13,6 +13,7 @@ sub-pixel image points, batched.
 """
 from __future__ import annotations
 
+import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -245,12 +246,20 @@ def _dis(preset: str, refinement: int | None = None):
     return cache[key]
 
 
-@lru_cache(maxsize=1)
+_FLOW_WORKER: dict = {}
+
+
 def _flow_worker() -> ThreadPoolExecutor:
     """The thread that computes the forward flow while the caller's computes the backward one:
     DIS uses two cores poorly (3.3 ms on 2 threads against 4.4 on one, at 640×480), so the two
-    directions side by side save about 1 ms a frame (session 18)."""
-    return ThreadPoolExecutor(1, thread_name_prefix="torchtrack-flow")
+    directions side by side save about 1 ms a frame (session 18). One per process: a forked child
+    inherits the parent's executor but not its thread, so it makes its own."""
+    pid = os.getpid()
+    ex = _FLOW_WORKER.get(pid)
+    if ex is None:
+        _FLOW_WORKER.clear()
+        ex = _FLOW_WORKER[pid] = ThreadPoolExecutor(1, thread_name_prefix="torchtrack-flow")
+    return ex
 
 
 def _dis_flow(a: np.ndarray, b: np.ndarray, preset: str, refinement: int | None) -> np.ndarray:
