@@ -37,7 +37,8 @@ def test_projection_formula_and_batching():
 
 def test_project_jacobian_matches_finite_differences():
     cam = cam64()
-    p = torch.randn(7, 3, dtype=torch.float64) + torch.tensor([0, 0, 3.0], dtype=torch.float64)
+    g = torch.Generator().manual_seed(0)            # seeded: an unseeded draw put a point near z = 0 once
+    p = torch.randn(7, 3, dtype=torch.float64, generator=g) * 0.5 + torch.tensor([0, 0, 3.0], dtype=torch.float64)
     J = cam.project_jacobian(p)
     h = 1e-6
     for j in range(3):

@@ -254,7 +254,7 @@ def test_sobel_matches_kornia():
 def test_cpu_descriptors_match_kornia():
     """The CPU path of the smoothed image and its gradient (OpenCV) gives the kornia path's maps
     (``gaussian_blur2d`` with reflected borders, then ``sobel``) to float rounding, borders
-    included; and the two flow directions computed side by side are the serial DIS fields."""
+    included; and the flow maps hold DIS's forward and backward fields."""
     import kornia
     from torchtrack.image import FeatureConfig, _dis, _kernel, _smooth_gradient, flow_maps
     cfg = FeatureConfig()
@@ -288,8 +288,8 @@ def _child_flow(q):
 
 
 def test_flow_in_a_forked_child():
-    """A child forked after the parent computed flow (its flow thread does not survive the fork)
-    computes flow too, the parent's field, instead of waiting forever on the parent's thread."""
+    """A child forked after the parent computed flow computes flow too, the parent's field (no
+    state of the parent's, a thread or a lock, that the fork did not copy, leaves it waiting)."""
     import multiprocessing as mp
     from torchtrack.image import flow_maps
     if "fork" not in mp.get_all_start_methods():

@@ -3,8 +3,7 @@
 * grey image smoothed with a Gaussian (kornia's ``gaussian_blur2d``), Sobel gradient (kornia's,
   computed separably: ``sobel``), its magnitude and orientation; on a CPU the same maps from
   OpenCV (``_smooth_gradient``, tested equal);
-* dense optical flow between the previous and this frame, forward and backward (OpenCV DIS, the
-  two directions in two threads);
+* dense optical flow between the previous and this frame, forward and backward (OpenCV DIS);
 * an outlier map from forward-backward inconsistency;
 * a motion-boundary map from flow discontinuities and the outlier map, smoothed (Fig. 2).
 
@@ -13,9 +12,6 @@ sub-pixel image points, batched.
 """
 from __future__ import annotations
 
-import os
-import threading
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -230,40 +226,12 @@ def _motion_boundary(flow: np.ndarray, outlier: np.ndarray, flow_scale: float, s
     return cv2.min(cv2.multiply(up, 2.0), 1.0)
 
 
-_DIS_LOCAL = threading.local()
-
-
+@lru_cache(maxsize=8)
 def _dis(preset: str, refinement: int | None = None):
-    """This thread's DIS object for these settings (one per thread: a DIS object keeps state
-    between calls, so two threads must not share one)."""
-    cache = _DIS_LOCAL.__dict__.setdefault("dis", {})
-    key = (preset, refinement)
-    if key not in cache:
-        dis = cv2.DISOpticalFlow_create(DIS_PRESETS[preset])
-        if refinement is not None:
-            dis.setVariationalRefinementIterations(int(refinement))
-        cache[key] = dis
-    return cache[key]
-
-
-_FLOW_WORKER: dict = {}
-
-
-def _flow_worker() -> ThreadPoolExecutor:
-    """The thread that computes the forward flow while the caller's computes the backward one:
-    DIS uses two cores poorly (3.3 ms on 2 threads against 4.4 on one, at 640×480), so the two
-    directions side by side save about 1 ms a frame (session 18). One per process: a forked child
-    inherits the parent's executor but not its thread, so it makes its own."""
-    pid = os.getpid()
-    ex = _FLOW_WORKER.get(pid)
-    if ex is None:
-        _FLOW_WORKER.clear()
-        ex = _FLOW_WORKER[pid] = ThreadPoolExecutor(1, thread_name_prefix="torchtrack-flow")
-    return ex
-
-
-def _dis_flow(a: np.ndarray, b: np.ndarray, preset: str, refinement: int | None) -> np.ndarray:
-    return _dis(preset, refinement).calc(a, b, None)
+    dis = cv2.DISOpticalFlow_create(DIS_PRESETS[preset])
+    if refinement is not None:
+        dis.setVariationalRefinementIterations(int(refinement))
+    return dis
 
 
 @lru_cache(maxsize=4)
@@ -301,9 +269,9 @@ def flow_maps(image: np.ndarray, prev: np.ndarray | None = None, config: Feature
             raise ValueError(f"previous frame is {pg.shape[1]}x{pg.shape[0]}, this one {W}x{H}")
         if cfg.flow_preset not in DIS_PRESETS:
             raise ValueError(f"unknown DIS preset '{cfg.flow_preset}' (known: {', '.join(DIS_PRESETS)})")
-        job = _flow_worker().submit(_dis_flow, pg, grey, cfg.flow_preset, cfg.flow_refinement)
-        bw = _dis_flow(grey, pg, cfg.flow_preset, cfg.flow_refinement)           # at this frame's pixels
-        fw = job.result()                                                         # at prev pixels
+        dis = _dis(cfg.flow_preset, cfg.flow_refinement)
+        fw = dis.calc(pg, grey, None)                                             # at prev pixels
+        bw = dis.calc(grey, pg, None)                                             # at this frame's pixels
         out_cur = _inconsistency(bw, fw, cfg.fb_threshold, cfg.fb_relative)
         # (Computing the outlier and discontinuity maps themselves at half resolution is 4 ms
         # faster but doubles the drift of tracking from the true pose: scripts/track_from_truth.py.)
