@@ -255,8 +255,13 @@ class Objective:
         part's occluding-contour points of the probability that the point is matched to an edge
         candidate (1 − π₀ of the soft assignment), relative to the hypothesis's mean over all its
         contour points and capped at 1; 1 for a part with no contour point."""
-        ev = self.evaluate(x, edge_only=True)
-        blk, B, P = ev.edge, x.shape[0], len(self.model.part_names)
+        return self.support_of(self.evaluate(x, edge_only=True))
+
+    def support_of(self, ev: CostResult) -> torch.Tensor:
+        """``part_support`` (B, P) from an evaluation ``ev`` of B hypotheses already made (e.g.
+        the edge-only scores of a pool's samples)."""
+        blk, P, x = ev.edge, len(self.model.part_names), ev.cost
+        B = x.shape[0]
         matched = blk.assoc.per_node(blk.coeff)                                      # (K,)
         idx = blk.rim.batch * P + blk.rim.part
         s = x.new_zeros(B * P).index_add_(0, idx, matched).view(B, P)

@@ -248,7 +248,6 @@ class MultipleHypothesisTracker:
         res = minimize(BodyProblem(obj), pool, self.lower, self.upper, self.metric, self.free,
                        OptimOptions(max_iter=cfg.iterations))
         x, cost = res.x, res.cost
-        support = obj.part_support(x) ** cfg.flow_support if cfg.flow_support > 0 else None
         self.flow_gate = None
         acc = cost if pool_score is None or not cfg.memory else cfg.memory * pool_score.to(cost) + cost
         if prec is not None:                     # σ's and sample scores from the image alone
@@ -287,7 +286,10 @@ class MultipleHypothesisTracker:
             jx, jp = kinematic_jumps(m, self.camera, x[top], self.free)
             samples, parent = torch.cat([samples, jx]), torch.cat([parent, top[jp]])
         samples = torch.maximum(torch.minimum(samples, self.upper), self.lower)
-        scores = obj.edge_cost(samples)
+        ev = obj.evaluate(samples, edge_only=True)                    # the optima are its first rows
+        scores, support = ev.cost, None
+        if cfg.flow_support > 0:                 # each optimum's parts' edge support, from the same scoring
+            support = obj.support_of(ev)[:x.shape[0]] ** cfg.flow_support
         pts = m.joints(samples) if cfg.min_joint_separation > 0 else None
         keep = prune(samples, scores, cfg.hypotheses, self.metric, cfg.min_separation, m.layout.periodic,
                      pts, cfg.min_joint_separation)
