@@ -14,6 +14,7 @@ from torchtrack.cost.visibility import occlusion
 from torchtrack.data.synth import Renderer, load_background, procedural_background
 from torchtrack.image import compute_features
 from torchtrack.model.superquadric import grid_faces, omega_grid, surface
+from torchtrack.optim import BodyProblem
 
 D = math.pi / 180
 
@@ -640,3 +641,32 @@ def test_cost_of_a_frame_without_edges_is_finite():
     assert res.edge.assoc.offset.numel() == 0
     assert torch.isfinite(res.cost).all() and (res.terms["edge"] > 0).all()
     assert torch.isfinite(res.edge.jacobian).all()
+
+
+def test_rows_map_trial_points_to_their_hypotheses(scene):
+    """``evaluate(x, rows=...)`` scores each row of x against the previous pose and the
+    Gaussian prior of the hypothesis ``rows`` names (the optimiser's trial steps, T per
+    hypothesis), exactly as evaluating that hypothesis's own row; and the linearisation too."""
+    m, cam, f, xp, x = scene
+    L = m.layout
+    XP = xp.expand(2, -1).clone()
+    XP[1, L.index("r_elbow_flex")] += 20 * D                         # two different previous poses
+    X = x.expand(2, -1).clone()
+    X[1, L.index("root_tx")] += 0.02
+    prec = torch.full((2, L.dim), 0.0)
+    prec[:, L.index("l_knee_flex")] = torch.tensor([10.0, 300.0])
+    mu = X.clone()
+    mu[:, L.index("l_knee_flex")] += torch.tensor([0.1, -0.2])
+    obj = Objective(m, cam, f, x_prev=XP, prior_mean=mu, prior_precision=prec)
+    own = obj.evaluate(X)
+    assert float((own.terms["flow"][0] - own.terms["flow"][1]).abs()) > 1e-4    # the two rows differ
+    Y = torch.cat([X[[1]], X[[0]], X[[1]]])                           # trials of hypotheses 1, 0, 1
+    rows = torch.tensor([1, 0, 1])
+    got = obj.evaluate(Y, rows=rows)
+    for key in ("flow", "prior", "edge"):
+        assert torch.allclose(got.terms[key], own.terms[key][rows], atol=1e-7), key
+    free = L.mask("x_a")
+    f0, g0, H0 = BodyProblem(obj).linearize(X, free)
+    f1, g1, H1 = BodyProblem(obj).linearize(Y, free, rows=rows)
+    assert torch.allclose(f1, f0[rows], atol=1e-7)
+    assert torch.allclose(g1, g0[rows], rtol=1e-4, atol=1e-7) and torch.allclose(H1, H0[rows], rtol=1e-4, atol=1e-6)

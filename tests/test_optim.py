@@ -21,9 +21,10 @@ def _random_smooth(B, M, D, seed):
     A = torch.randn(B, M, D, generator=g, dtype=f64)
     c = torch.randn(B, M, generator=g, dtype=f64)
 
-    def res(x):
-        y = (A @ x.unsqueeze(-1)).squeeze(-1)
-        return torch.sin(y) + 0.5 * y - c
+    def res(x, rows=None):                    # rows: the problem of each row of x (trial steps)
+        a, cc = (A, c) if rows is None else (A[rows], c[rows])
+        y = (a @ x.unsqueeze(-1)).squeeze(-1)
+        return torch.sin(y) + 0.5 * y - cc
 
     def res_np(b):
         a, cc = A[b].numpy(), c[b].numpy()
@@ -36,9 +37,10 @@ def _rosenbrock(B, seed):
     a = 1 + torch.rand(B, generator=g, dtype=f64)
     b = 5 + 10 * torch.rand(B, generator=g, dtype=f64)
 
-    def res(x):
-        return torch.stack([a - x[:, 0], b.sqrt() * (x[:, 1] - x[:, 0] ** 2),
-                            a - x[:, 2], b.sqrt() * (x[:, 3] - x[:, 2] ** 2)], 1)
+    def res(x, rows=None):
+        ar, br = (a, b) if rows is None else (a[rows], b[rows])
+        return torch.stack([ar - x[:, 0], br.sqrt() * (x[:, 1] - x[:, 0] ** 2),
+                            ar - x[:, 2], br.sqrt() * (x[:, 3] - x[:, 2] ** 2)], 1)
 
     def res_np(k):
         ak, bk = float(a[k]), float(b[k])
@@ -47,18 +49,23 @@ def _rosenbrock(B, seed):
     return res, res_np
 
 
+@pytest.mark.parametrize("trials", [(1.0,), (1.0, 0.5), (1.0, 0.3, 0.1)])
 @pytest.mark.parametrize("kind,lo,hi", [
     ("smooth", -0.3, 0.5),        # bounds active at the solution
     ("smooth", -5.0, 5.0),        # bounds inactive
     ("rosen", -2.0, 0.8),         # Rosenbrock valley cut by the upper bound
     ("rosen", -3.0, 3.0),
 ])
-def test_matches_scipy_least_squares_trf(kind, lo, hi):
+def test_matches_scipy_least_squares_trf(kind, lo, hi, trials):
+    """One trial step per iteration (eq. 11), and several in one batched call (each problem
+    takes its accepted trial of least cost): the same optima as scipy's trf."""
     B, D = 6, 4
     res, res_np = _random_smooth(B, 12, D, 1) if kind == "smooth" else _rosenbrock(B, 2)
     lower, upper = torch.full((D,), lo, dtype=f64), torch.full((D,), hi, dtype=f64)
     x0 = torch.zeros(B, D, dtype=f64) if kind == "smooth" else torch.full((B, D), -1.0, dtype=f64)
-    r = minimize(LeastSquares(res), x0, lower, upper, options=OptimOptions(max_iter=300, ftol=1e-15, xtol=1e-14))
+    prob = LeastSquares(res, takes_rows=len(trials) > 1)
+    r = minimize(prob, x0, lower, upper, options=OptimOptions(max_iter=300, ftol=1e-15, xtol=1e-14,
+                                                              trial_scales=trials))
     assert ((r.x >= lower) & (r.x <= upper)).all()
     active = 0
     for b in range(B):
@@ -295,3 +302,24 @@ def test_body_problem_improves_a_perturbed_pose():
     plain = _minimize(prob, x0, L.lower.float(), L.upper.float(), L.metric(dtype=torch.float32), free,
                       OptimOptions(max_iter=10), None)
     assert torch.equal(plain.x, res.x) and torch.equal(plain.H, res.H)
+
+
+def test_trial_steps_options_and_rows():
+    """Several trial steps need a problem that takes rows, and positive scales; and on a valley
+    where the Gauss-Newton step overshoots, a shorter trial taken in the same call saves
+    iterations: the batched Rosenbrock problems converge in fewer iterations with (1, 0.5, 0.25)
+    than with the one step."""
+    res, _ = _rosenbrock(6, 2)
+    lower, upper = torch.full((4,), -3.0, dtype=f64), torch.full((4,), 3.0, dtype=f64)
+    x0 = torch.full((6, 4), -1.0, dtype=f64)
+    with pytest.raises(ValueError, match="rows"):
+        minimize(LeastSquares(res), x0, lower, upper, options=OptimOptions(trial_scales=(1.0, 0.5)))
+    for bad in ((), (1.0, 0.0), (1.0, float("nan"))):
+        with pytest.raises(ValueError, match="trial_scales"):
+            minimize(LeastSquares(res, takes_rows=True), x0, lower, upper, options=OptimOptions(trial_scales=bad))
+    opts = dict(max_iter=300, ftol=1e-15, xtol=1e-14)
+    one = minimize(LeastSquares(res), x0, lower, upper, options=OptimOptions(**opts))
+    three = minimize(LeastSquares(res, takes_rows=True), x0, lower, upper,
+                     options=OptimOptions(trial_scales=(1.0, 0.5, 0.25), **opts))
+    assert torch.allclose(one.x, three.x, atol=1e-6)
+    assert float(three.iterations.double().mean()) < float(one.iterations.double().mean())

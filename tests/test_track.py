@@ -268,6 +268,30 @@ def test_track_cli_flow_options(body_seq, tmp_path):
     assert not bad.exists()
 
 
+def test_track_cli_trial_scales(body_seq, tmp_path, capsys):
+    """``track --trial-scales 1,0.5`` reaches the optimiser and is recorded (default per model kind,
+    ``run.TRIAL_SCALES``); a scale that is not a positive number is one clear error, exit status 2,
+    no traceback, no result written."""
+    from torchtrack.cli import main
+    from torchtrack.track.run import TRIAL_SCALES
+    out = tmp_path / "r.json"
+    assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--iterations", "2", "--frames", "0:2"]) == 0
+    assert json.loads(out.read_text())["settings"]["trial_scales"] == list(TRIAL_SCALES["human"])
+    assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--iterations", "2", "--frames", "0:2",
+                 "--model", "arm"]) == 0
+    assert json.loads(out.read_text())["settings"]["trial_scales"] == list(TRIAL_SCALES["arm"])
+    assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--iterations", "2", "--frames", "0:3",
+                 "--trial-scales", "1,0.5,0.25"]) == 0
+    assert json.loads(out.read_text())["settings"]["trial_scales"] == [1.0, 0.5, 0.25]
+    bad = tmp_path / "bad.json"
+    for value in ("1,0", "1,x", "nan"):
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as e:
+            main(["track", str(body_seq), "--out", str(bad), "--quiet", "--frames", "0:2", "--trial-scales", value])
+        assert e.value.code == 2 and "--trial-scales" in capsys.readouterr().err
+        assert not bad.exists()
+
+
 def test_flow_refinement_reaches_dis(body_seq):
     """``flow_refinement`` sets DIS's variational refinement: 0 leaves the medium preset's patch
     flow unsmoothed (a different field), None keeps the preset's own (the same field as before)."""

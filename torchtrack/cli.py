@@ -203,6 +203,17 @@ def cmd_cost_slice(args) -> int:
     return 0
 
 
+def _scales(text: str) -> tuple:
+    """``--trial-scales``: comma-separated positive numbers, the first 1 (the full step)."""
+    try:
+        v = tuple(float(t) for t in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers such as 1,0.5, got {text!r}") from None
+    if not v or not all(math.isfinite(t) and t > 0 for t in v):
+        raise argparse.ArgumentTypeError(f"every scale must be a positive number, got {text!r}")
+    return v
+
+
 def _proportions(path):
     """The ``--proportions`` file's object (name → value), or None without the option."""
     if path is None:
@@ -228,7 +239,7 @@ def cmd_track(args) -> int:
                          pf_start=args.pf_start, max_size=args.max_size, size_prior=args.size_prior,
                          sample_metric=args.sample_metric, min_joint_separation=args.min_joint_separation,
                          estimate=args.estimate, flow_proposal=args.flow_proposal, fb_relative=args.fb_relative,
-                         flow_support=args.flow_support, flow_seen=args.flow_seen)
+                         flow_support=args.flow_support, flow_seen=args.flow_seen, trial_scales=args.trial_scales)
     write_result(res, args.out)
     t = res["time_per_frame"]
     print(json.dumps({"result": str(args.out), "model": res["model"], "frames": len(t),
@@ -455,6 +466,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the flow term keeps only the nodes that were visible in the previous pose (a node "
                         "hidden there reads its occluder's flow; default: on for an arm, off for a body); "
                         "--no-flow-seen: every node, the paper")
+    p.add_argument("--trial-scales", type=_scales, default=None, metavar="S,S,...",
+                   help="mht and single: the optimiser's trial steps per iteration, as multiples of the damped "
+                        "Newton step, linearised in one batched call; each hypothesis takes its accepted trial of "
+                        "least cost (default: run.TRIAL_SCALES per model kind; 1: the one step of eq. 11)")
     p.add_argument("--fb-relative", type=float, default=None,
                    help="alpha of a forward-backward flow threshold that grows with the motion (Sundaram et al. "
                         "2010): 1 - exp(-e^2 / (1 + alpha (|w|^2 + |w'|^2))) (default 0.03; 0: a fixed 1 px)")

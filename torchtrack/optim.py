@@ -32,6 +32,7 @@ positive diagonal and λW > 0, the system of eq. 11 is positive definite.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
 from typing import Callable
 
@@ -56,6 +57,14 @@ class OptimOptions:
         lambda0: initial damping λ (the metric W sets the units).
         lambda_max: stop (status ``lambda_max``) when λ exceeds this.
         accept: minimum ratio of actual to predicted decrease to accept a step.
+        trial_scales: the trial steps of each iteration, as multiples of the damped Newton step
+            δ(λ). The default ``(1.0,)`` is the one step of eq. 11. With several, e.g.
+            ``(1.0, 0.5)``, all of them are linearised in one batched call and each hypothesis
+            takes the accepted one of least cost: a parallel backtracking line search, which
+            costs one call of T·B rows instead of up to T calls of B rows. The problem's
+            ``linearize`` must then take ``rows`` (each row's hypothesis, see
+            ``BodyProblem.linearize``). λ shrinks (Nielsen) when the full step is taken and
+            doubles when only a shorter one is.
     """
 
     max_iter: int = 20
@@ -65,6 +74,7 @@ class OptimOptions:
     lambda0: float = 1e-3
     lambda_max: float = 1e12
     accept: float = 1e-4
+    trial_scales: tuple = (1.0,)
 
 
 @dataclass
@@ -158,6 +168,15 @@ def _minimize(problem, x0, lower, upper, metric, free, options, callback) -> Opt
     eye = torch.eye(F, dtype=dt, device=dev)
     history = []
     tiny = 1e-12
+    n_trials = len(opt.trial_scales)
+    if n_trials < 1 or not all(math.isfinite(float(t)) and float(t) > 0 for t in opt.trial_scales):
+        raise ValueError(f"OptimOptions.trial_scales must be positive numbers, got {opt.trial_scales!r}")
+    if n_trials > 1 and not getattr(problem, "takes_rows", False):
+        raise ValueError(f"OptimOptions.trial_scales {opt.trial_scales!r}: several trials need a problem whose "
+                         "linearize takes rows (as BodyProblem's)")
+    if n_trials > 1:
+        trial_scales = torch.tensor([float(t) for t in opt.trial_scales], dtype=dt, device=dev)
+        trial_rows = torch.arange(B, device=dev).repeat(n_trials)           # each trial row's hypothesis
     for it in range(opt.max_iter):
         run = status == RUNNING
         if not bool(run.any()):
@@ -176,17 +195,33 @@ def _minimize(problem, x0, lower, upper, metric, free, options, callback) -> Opt
         good = info == 0
         delta = torch.cholesky_solve(-pg.unsqueeze(-1), torch.where(good[:, None, None], Lc, eye)).squeeze(-1)
         delta = torch.where(good[:, None], delta, torch.zeros_like(delta))
-        xtf = torch.maximum(torch.minimum(xf + delta, hi), lo)
-        xt = x.index_copy(1, fidx, xtf)
-        dp = xtf - xf
-        pred = -((g * dp).sum(1) + 0.5 * (dp.unsqueeze(1) @ H @ dp.unsqueeze(-1)).reshape(B))
-        ft, gt, Ht = problem.linearize(xt, free)   # the trial's derivatives serve the next step if accepted
-        actual = f - ft
+        if n_trials == 1:
+            xtf = torch.maximum(torch.minimum(xf + delta, hi), lo)
+            xt = x.index_copy(1, fidx, xtf)
+            dp = xtf - xf
+            pred = -((g * dp).sum(1) + 0.5 * (dp.unsqueeze(1) @ H @ dp.unsqueeze(-1)).reshape(B))
+            ft, gt, Ht = problem.linearize(xt, free)   # the trial's derivatives serve the next step if accepted
+        else:                                        # T trials per hypothesis, rows t · B + b
+            xtf = torch.maximum(torch.minimum((xf + delta * trial_scales[:, None, None]).reshape(-1, F), hi), lo)
+            xt = x.repeat(n_trials, 1).index_copy(1, fidx, xtf)
+            dp = xtf - xf.repeat(n_trials, 1)
+            Hr = H.repeat(n_trials, 1, 1)
+            pred = -((g.repeat(n_trials, 1) * dp).sum(1) + 0.5 * (dp.unsqueeze(1) @ Hr @ dp.unsqueeze(-1)).reshape(-1))
+            ft, gt, Ht = problem.linearize(xt, free, rows=trial_rows)
+        actual = f.repeat(n_trials) - ft if n_trials > 1 else f - ft
         ratio = actual / torch.where(pred.abs() > 0, pred, torch.full_like(pred, tiny))
-        step_ok = good & torch.isfinite(ft) & (pred > 0) & (ratio > opt.accept) & run
+        step_ok = good.repeat(n_trials) & torch.isfinite(ft) & (pred > 0) & (ratio > opt.accept) & run.repeat(n_trials)
+        if n_trials > 1:                             # each hypothesis's accepted trial of least cost
+            score = torch.where(step_ok, ft, torch.full_like(ft, float("inf"))).view(n_trials, B)
+            pick = torch.argmin(score, 0) * B + torch.arange(B, device=dev)     # row of the trial taken
+            full = pick < B                                                     # the full step δ(λ)
+            xt, dp, ft, gt, Ht, actual, ratio, step_ok = (t.index_select(0, pick) for t in (
+                xt, dp, ft, gt, Ht, actual, ratio, step_ok))
         step_len = torch.sqrt((dp * dp * W).sum(1))
         # λ update (Nielsen): shrink on success, grow on failure
         shrink = torch.clamp(torch.rsub((2 * ratio.clamp(max=1.0) - 1) ** 3, 1), min=1 / 3)
+        if n_trials > 1:                             # a shorter step taken: the full one was rejected
+            shrink = torch.where(full, shrink, torch.full_like(shrink, 2.0))
         lam = torch.where(step_ok, lam * shrink, torch.where(run, lam * nu, lam))
         nu = torch.where(step_ok, torch.full_like(nu, 2.0), torch.where(run, nu * 2, nu))
         iters = iters + run.long()
@@ -229,12 +264,15 @@ class LeastSquares:
             master's value (mirrored left/right proportions); only masters may be free.
         autograd_free: residual, jacobian and prior use no autograd (analytic derivatives, or
             forward mode only): ``minimize`` then solves it in inference mode (faster).
+        takes_rows: residual, jacobian and prior take a second argument ``rows`` (B,) long or
+            None: the problem each row of x belongs to, when x is not the batch itself (several
+            trial steps per problem, ``OptimOptions.trial_scales``); None means row b is problem b.
     """
 
     def __init__(self, residual, jacobian=None, robust="gaussian", sigma=1.0, nu=1.0, prior=None, ties=None,
-                 autograd_free: bool = False):
+                 autograd_free: bool = False, takes_rows: bool = False):
         self.residual, self.jacobian = residual, jacobian
-        self.autograd_free = autograd_free
+        self.autograd_free, self.takes_rows = autograd_free, takes_rows
         self.rho = robust_fn(robust)
         self.sigma, self.nu, self.prior = sigma, nu, prior
         self.ties = None if ties is None or len(ties) == 0 else torch.as_tensor(ties, dtype=torch.long)
@@ -246,21 +284,24 @@ class LeastSquares:
         x[:, self.ties[:, 1]] = x[:, self.ties[:, 0]]
         return x
 
-    def cost(self, x: torch.Tensor) -> torch.Tensor:
+    def _call(self, fn, x, rows):
+        return fn(x, rows) if self.takes_rows else fn(x)
+
+    def cost(self, x: torch.Tensor, rows: torch.Tensor | None = None) -> torch.Tensor:
         x = self.tie(x)
-        r = self.residual(x)
+        r = self._call(self.residual, x, rows)
         f = 0.5 * self.rho(r * r, self.sigma, self.nu).rho.sum(1)
         if self.prior is not None:
-            f = f + self.prior(x)[0]
+            f = f + self._call(self.prior, x, rows)[0]
         return f
 
-    def linearize(self, x: torch.Tensor, free: torch.Tensor):
+    def linearize(self, x: torch.Tensor, free: torch.Tensor, rows: torch.Tensor | None = None):
         x = self.tie(x)
         if self.jacobian is not None:
-            r, J = self.jacobian(x)
+            r, J = self._call(self.jacobian, x, rows)
         else:
-            r = self.residual(x)
-            J = _per_sample_jacobian(self.residual, x)
+            r = self._call(self.residual, x, rows)
+            J = _per_sample_jacobian(lambda xx: self._call(self.residual, xx, rows), x)
         if self.ties is not None:                                   # the follower moves with its master
             J = J.clone()
             J[..., self.ties[:, 0]] += J[..., self.ties[:, 1]]
@@ -271,7 +312,7 @@ class LeastSquares:
         w2 = (R.d1 + 2 * R.d2 * r * r).clamp_min(0)                  # eq. 9, clamped
         H = J.transpose(1, 2) @ (J * w2.unsqueeze(-1))
         if self.prior is not None:
-            fp, gp, hp = self.prior(x)
+            fp, gp, hp = self._call(self.prior, x, rows)
             if self.ties is not None:
                 gp = gp.clone()
                 gp[:, self.ties[:, 0]] += gp[:, self.ties[:, 1]]
@@ -309,6 +350,7 @@ class BodyProblem:
     """
 
     autograd_free = True                       # analytic derivatives: ``minimize`` runs it in inference mode
+    takes_rows = True                          # linearize(x, free, rows): ``OptimOptions.trial_scales``
 
     def __init__(self, objective, edge_only: bool = False, flow_only: bool = False):
         self.obj, self.edge_only, self.flow_only = objective, edge_only, flow_only
@@ -323,9 +365,13 @@ class BodyProblem:
     def cost(self, x):
         return self.obj.evaluate(x, edge_only=self.edge_only, flow_only=self.flow_only).cost
 
-    def linearize(self, x, free):
+    def linearize(self, x, free, rows: torch.Tensor | None = None):
+        """f (B,), g (B, F) and H (B, F, F) at x (B, D) over the columns ``free``. ``rows`` (B,)
+        long: the hypothesis of the objective's pool that each row of x belongs to (its previous
+        pose for the flow term, its prior mean), when x is not that pool itself (several trial
+        steps per hypothesis, ``OptimOptions.trial_scales``)."""
         obj, cfg = self.obj, self.obj.cfg
-        res = obj.evaluate(x, edge_only=self.edge_only, linearize=True, cols=free, flow_only=self.flow_only)
+        res = obj.evaluate(x, edge_only=self.edge_only, linearize=True, cols=free, flow_only=self.flow_only, rows=rows)
         B, F, N = x.shape[0], int(free.sum()), res.n_nodes
         g = x.new_zeros(B, F)
         H = x.new_zeros(B, F, F)
@@ -366,6 +412,6 @@ class BodyProblem:
                 w = torch.stack([w1, w1, w3], 1).reshape(-1)
                 H = H + weighted_gram(Fl.batch.repeat_interleave(3), rows, w, B)
         g, H = g / N, H / N
-        gp, hp = obj.prior_gradient_hessian(x)
+        gp, hp = obj.prior_gradient_hessian(x, rows=rows)
         fidx = self._free_index(free, x.device)
         return res.cost, g + gp.index_select(1, fidx), H + torch.diag_embed(hp.index_select(1, fidx))

@@ -219,13 +219,14 @@ class Objective:
                 self.flow_conf = self.flow_conf * flow_gate.to(**kw).index_select(1, model.node_part)
 
     # ------------------------------------------------------------------ prior
-    def prior(self, x: torch.Tensor) -> torch.Tensor:
+    def prior(self, x: torch.Tensor, rows: torch.Tensor | None = None) -> torch.Tensor:
         """f_p(x): (B,)."""
-        return self.prior_gradient_hessian(x, value=True)[0]
+        return self.prior_gradient_hessian(x, value=True, rows=rows)[0]
 
-    def prior_gradient_hessian(self, x: torch.Tensor, value: bool = False):
+    def prior_gradient_hessian(self, x: torch.Tensor, value: bool = False, rows: torch.Tensor | None = None):
         """∇f_p (B, D) and the diagonal of ∇²f_p (B, D) (both terms are separable); with
-        ``value`` also f_p first."""
+        ``value`` also f_p first. ``rows`` (B,) long: the pool row whose Gaussian prior (a
+        per-hypothesis ``prior_mean`` / ``prior_precision``) applies to each row of x."""
         L = self.model.layout
         f, g, h = L.prior_box(x, self.cfg.prior_weight)
         if self.cfg.pose_sigma or self.cfg.upright_sigma:
@@ -244,10 +245,14 @@ class Objective:
             g = g + self._pose_prec * d
             h = h + self._pose_prec.expand_as(x)
         if self.prior_mean is not None:
-            d = x - self.prior_mean
-            f = f + 0.5 * (d * d * self.prior_precision).sum(-1)
-            g = g + self.prior_precision * d
-            h = h + self.prior_precision.expand_as(x)
+            mu, prec = self.prior_mean, self.prior_precision
+            if rows is not None:
+                mu = mu.index_select(0, rows) if mu.dim() == 2 and mu.shape[0] > 1 else mu
+                prec = prec.index_select(0, rows) if prec.dim() == 2 and prec.shape[0] > 1 else prec
+            d = x - mu
+            f = f + 0.5 * (d * d * prec).sum(-1)
+            g = g + prec * d
+            h = h + prec.expand_as(x)
         return (f, g, h) if value else (g, h)
 
     def part_support(self, x: torch.Tensor) -> torch.Tensor:
@@ -280,11 +285,15 @@ class Objective:
         return self.evaluate(x, edge_only=True).cost
 
     def evaluate(self, x: torch.Tensor, edge_only: bool = False, linearize: bool = False,
-                 cols: torch.Tensor | None = None, flow_only: bool = False) -> CostResult:
+                 cols: torch.Tensor | None = None, flow_only: bool = False,
+                 rows: torch.Tensor | None = None) -> CostResult:
         """Cost terms of x: (B, D); with ``linearize``, residual blocks and their Jacobians
         with respect to the columns ``cols`` (a (D,) bool mask, default all). ``flow_only``: the
         flow term and the prior alone (no edges, no node counts; ``edge`` is then an empty
-        block: no association, no rows)."""
+        block: no association, no rows). ``rows`` (B,) long: the row of ``x_prev`` (and of a
+        per-hypothesis prior) that each row of x continues, when x is not the pool itself (e.g.
+        several trial steps of each hypothesis); default: row b continues row b (or row 0 of a
+        single previous pose)."""
         if flow_only and (edge_only or self.prev_uv is None):
             raise ValueError("flow_only needs a previous pose and a frame with flow, and excludes edge_only")
         m, cam, cfg = self.model, self.camera, self.cfg
@@ -304,7 +313,10 @@ class Objective:
         flow_blk = None
         if not edge_only and self.prev_uv is not None:
             bj, nj = torch.nonzero(vis.interior, as_tuple=True)
-            pb = bj if self.flow_target.shape[0] == B else torch.zeros_like(bj)
+            if self.flow_target.shape[0] > 1 and rows is not None:
+                pb = rows.index_select(0, bj)
+            else:
+                pb = bj if self.flow_target.shape[0] == B else torch.zeros_like(bj)
             res = self.flow_target[pb, nj] - uv[bj, nj]                             # (M, 2)
             wf = cfg.flow_weight * self.flow_conf[pb, nj]
             q = 0.5 * wf * self.rho_f((res * res).sum(-1), cfg.sigma_flow, cfg.nu).rho
@@ -312,7 +324,7 @@ class Objective:
             Jf = m.image_jacobian_rows(x, st, cam, bj, nj, cols) if linearize else None
             flow_blk = FlowBlock(bj, nj, res, wf, Jf.combine(-Jf.M) if isinstance(Jf, RigidRows) else
                                  (None if Jf is None else -Jf))
-        terms["prior"] = self.prior(x)
+        terms["prior"] = self.prior(x, rows)
         cost = sum(terms.values())
         return CostResult(cost, terms, vis, edge_blk, flow_blk, N, self.rho_out, cols, st)
 

@@ -21,6 +21,7 @@ The parameters' root pose is in the gravity-aligned world of ``Camera.gravity_al
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -130,6 +131,12 @@ FB_RELATIVE = 0.03
 # all four); for a body level on three sets (the body experiment's seeds, the foreign bodies,
 # heldout) and worse on one run of ``ten``'s bodies (130.7 → 136.7 mm, 8.15 → 8.91 px): off there.
 FLOW_SEEN = {"arm": True, "human": False}
+# the optimiser's trial steps per iteration (``OptimOptions.trial_scales``, ``--trial-scales``): the
+# damped Newton step and its half, linearised in one batched call (a parallel backtracking line
+# search; session 19). Measured with scripts/track_set.py --set arms --jitter 2 (4 arm sequences × 3
+# click sets): (1,) 52.1 ± 5.1 mm, 4.88 px; (1, 0.5) 41.2 ± 2.9 mm, 2.45 px (the seed that loses its
+# arm, arm_s2, better from all three click sets: 109.7 / 70.5 / 111.8 → 54.2 / 69.7 / 39.9 mm).
+TRIAL_SCALES = {"arm": (1.0, 0.5), "human": (1.0,)}
 # the metric of the eigenproblem whose most uncertain directions mht samples
 # (``MHTConfig.sample_metric``; ``track --sample-metric``; ``layout`` is the paper's) and the
 # separation of the kept hypotheses' 3D joints (``MHTConfig.min_joint_separation``, metres RMS;
@@ -178,6 +185,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float | None = None, memory: float = 0.0, jumps: int = 0,
                    flow_proposal: int = 0, fb_relative: float | None = None, estimate: str = "frame",
                    sample_flow_from: str = "parent", flow_support: float = 0.0, flow_seen: bool | None = None,
+                   trial_scales: tuple | None = None,
                    pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
                    k_occ: float | None = None, upright_sigma: float | None = None,
                    track_upright_sigma: float | None = None,
@@ -237,6 +245,10 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``flow_seen``: the flow term keeps only the nodes the previous pose showed
     (``CostConfig.flow_seen``; default ``FLOW_SEEN`` per model kind, on for an arm and off for a body,
     or ``cost``'s; False: every node, the paper).
+    ``trial_scales``: mht's and single's optimiser tries these multiples of each damped Newton step
+    in one batched call and takes each hypothesis's accepted trial of least cost
+    (``OptimOptions.trial_scales``; default ``TRIAL_SCALES`` per model kind: (1, 0.5) for an arm,
+    (1,) for a body; (1,): the one step of eq. 11).
     ``flow_preset`` / ``flow_refinement``: the DIS optical flow (``FLOW_DEFAULTS`` per model kind
     when the preset is not given: a body ``medium`` without variational refinement, an arm
     ``ultrafast``; a preset given alone keeps its own refinement)."""
@@ -252,6 +264,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--sample-flow-from", sample_flow_from in ("parent", "own"), sample_flow_from),
               ("--flow-proposal", flow_proposal >= 0, flow_proposal),
               ("--flow-support", flow_support >= 0, flow_support),
+              ("--trial-scales", trial_scales is None or (len(trial_scales) >= 1 and all(
+                  isinstance(t, (int, float)) and math.isfinite(t) and t > 0 for t in trial_scales)), trial_scales),
               ("--fb-relative", fb_relative is None or fb_relative >= 0, fb_relative),
               ("--flow-preset", flow_preset in (None, "ultrafast", "fast", "medium"), flow_preset),
               ("--flow-refinement", flow_refinement is None or flow_refinement >= 0, flow_refinement),
@@ -331,6 +345,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
                     dynamics=dynamics, memory=memory, jumps=jumps, flow_proposal=flow_proposal,
                     sample_flow_from=sample_flow_from, flow_support=flow_support,
+                    trial_scales=tuple(float(t) for t in (TRIAL_SCALES[kind] if trial_scales is None else trial_scales)),
                     sample_metric=sample_metric or SAMPLE_METRIC_DEFAULTS[kind],
                     min_joint_separation=float(JOINT_SEPARATION_DEFAULTS[kind] if min_joint_separation is None
                                                else min_joint_separation))
@@ -365,7 +380,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "colour_edges": bool(colour_edges), "dynamics": dynamics, "memory": memory, "jumps": jumps,
                         "flow_proposal": flow_proposal, "fb_relative": fcfg.fb_relative, "estimate": estimate,
                         "sample_flow_from": sample_flow_from, "flow_support": flow_support,
-                        "flow_seen": cost.flow_seen,
+                        "flow_seen": cost.flow_seen, "trial_scales": list(cfg.trial_scales),
                         "sample_metric": cfg.sample_metric, "min_joint_separation": cfg.min_joint_separation,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
