@@ -65,6 +65,9 @@ class OptimOptions:
             ``linearize`` must then take ``rows`` (each row's hypothesis, see
             ``BodyProblem.linearize``). λ shrinks (Nielsen) when the full step is taken and
             doubles when only a shorter one is.
+        trial_pick: which accepted trial a hypothesis takes: ``least`` (the least cost) or
+            ``first`` (the first in ``trial_scales``' order: a backtracking line search that
+            shortens the step only where the longer ones were rejected).
     """
 
     max_iter: int = 20
@@ -75,6 +78,7 @@ class OptimOptions:
     lambda_max: float = 1e12
     accept: float = 1e-4
     trial_scales: tuple = (1.0,)
+    trial_pick: str = "least"
 
 
 @dataclass
@@ -177,6 +181,9 @@ def _minimize(problem, x0, lower, upper, metric, free, options, callback) -> Opt
     if n_trials > 1:
         trial_scales = torch.tensor([float(t) for t in opt.trial_scales], dtype=dt, device=dev)
         trial_rows = torch.arange(B, device=dev).repeat(n_trials)           # each trial row's hypothesis
+        trial_order = torch.arange(n_trials, dtype=dt, device=dev).repeat_interleave(B)
+    if opt.trial_pick not in ("least", "first"):
+        raise ValueError(f"OptimOptions.trial_pick must be 'least' or 'first', got {opt.trial_pick!r}")
     for it in range(opt.max_iter):
         run = status == RUNNING
         if not bool(run.any()):
@@ -212,7 +219,8 @@ def _minimize(problem, x0, lower, upper, metric, free, options, callback) -> Opt
         ratio = actual / torch.where(pred.abs() > 0, pred, torch.full_like(pred, tiny))
         step_ok = good.repeat(n_trials) & torch.isfinite(ft) & (pred > 0) & (ratio > opt.accept) & run.repeat(n_trials)
         if n_trials > 1:                             # each hypothesis's accepted trial of least cost
-            score = torch.where(step_ok, ft, torch.full_like(ft, float("inf"))).view(n_trials, B)
+            key = ft if opt.trial_pick == "least" else trial_order
+            score = torch.where(step_ok, key, torch.full_like(ft, float("inf"))).view(n_trials, B)
             pick = torch.argmin(score, 0) * B + torch.arange(B, device=dev)     # row of the trial taken
             full = pick < B                                                     # the full step δ(λ)
             xt, dp, ft, gt, Ht, actual, ratio, step_ok = (t.index_select(0, pick) for t in (

@@ -71,6 +71,7 @@ class MHTConfig:
                                  # support on this frame (``Objective.part_support``) to the power γ,
                                  # so a part that has lost its limb is not held there by the flow (0: off)
     trial_scales: tuple = (1.0,)  # the optimiser's trial steps per iteration (``OptimOptions.trial_scales``)
+    trial_pick: str = "least"    # which accepted trial each hypothesis takes (``OptimOptions.trial_pick``)
 
 
 @dataclass
@@ -247,7 +248,8 @@ class MultipleHypothesisTracker:
         obj = Objective(m, self.camera, features, self.cost_cfg, x_prev=prev_pool,
                         prior_mean=None if prec is None else pool, prior_precision=prec, flow_gate=gate)
         res = minimize(BodyProblem(obj), pool, self.lower, self.upper, self.metric, self.free,
-                       OptimOptions(max_iter=cfg.iterations, trial_scales=tuple(cfg.trial_scales)))
+                       OptimOptions(max_iter=cfg.iterations, trial_scales=tuple(cfg.trial_scales),
+                                    trial_pick=cfg.trial_pick))
         x, cost = res.x, res.cost
         self.flow_gate = None
         acc = cost if pool_score is None or not cfg.memory else cfg.memory * pool_score.to(cost) + cost

@@ -185,7 +185,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float | None = None, memory: float = 0.0, jumps: int = 0,
                    flow_proposal: int = 0, fb_relative: float | None = None, estimate: str = "frame",
                    sample_flow_from: str = "parent", flow_support: float = 0.0, flow_seen: bool | None = None,
-                   trial_scales: tuple | None = None,
+                   trial_scales: tuple | None = None, trial_pick: str = "least",
                    pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
                    k_occ: float | None = None, upright_sigma: float | None = None,
                    track_upright_sigma: float | None = None,
@@ -264,6 +264,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--sample-flow-from", sample_flow_from in ("parent", "own"), sample_flow_from),
               ("--flow-proposal", flow_proposal >= 0, flow_proposal),
               ("--flow-support", flow_support >= 0, flow_support),
+              ("--trial-pick", trial_pick in ("least", "first"), trial_pick),
               ("--trial-scales", trial_scales is None or (len(trial_scales) >= 1 and all(
                   isinstance(t, (int, float)) and math.isfinite(t) and t > 0 for t in trial_scales)), trial_scales),
               ("--fb-relative", fb_relative is None or fb_relative >= 0, fb_relative),
@@ -346,6 +347,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     dynamics=dynamics, memory=memory, jumps=jumps, flow_proposal=flow_proposal,
                     sample_flow_from=sample_flow_from, flow_support=flow_support,
                     trial_scales=tuple(float(t) for t in (TRIAL_SCALES[kind] if trial_scales is None else trial_scales)),
+                    trial_pick=trial_pick,
                     sample_metric=sample_metric or SAMPLE_METRIC_DEFAULTS[kind],
                     min_joint_separation=float(JOINT_SEPARATION_DEFAULTS[kind] if min_joint_separation is None
                                                else min_joint_separation))
@@ -380,7 +382,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "colour_edges": bool(colour_edges), "dynamics": dynamics, "memory": memory, "jumps": jumps,
                         "flow_proposal": flow_proposal, "fb_relative": fcfg.fb_relative, "estimate": estimate,
                         "sample_flow_from": sample_flow_from, "flow_support": flow_support,
-                        "flow_seen": cost.flow_seen, "trial_scales": list(cfg.trial_scales),
+                        "flow_seen": cost.flow_seen, "trial_scales": list(cfg.trial_scales), "trial_pick": cfg.trial_pick,
                         "sample_metric": cfg.sample_metric, "min_joint_separation": cfg.min_joint_separation,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
