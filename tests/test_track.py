@@ -281,8 +281,9 @@ def test_track_cli_trial_scales(body_seq, tmp_path, capsys):
                  "--model", "arm"]) == 0
     assert json.loads(out.read_text())["settings"]["trial_scales"] == list(TRIAL_SCALES["arm"])
     assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--iterations", "2", "--frames", "0:3",
-                 "--trial-scales", "1,0.5,0.25"]) == 0
-    assert json.loads(out.read_text())["settings"]["trial_scales"] == [1.0, 0.5, 0.25]
+                 "--trial-scales", "1,0.5,0.25", "--trial-pick", "first"]) == 0
+    st = json.loads(out.read_text())["settings"]
+    assert st["trial_scales"] == [1.0, 0.5, 0.25] and st["trial_pick"] == "first"
     bad = tmp_path / "bad.json"
     for value in ("1,0", "1,x", "nan"):
         capsys.readouterr()

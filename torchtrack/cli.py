@@ -239,7 +239,8 @@ def cmd_track(args) -> int:
                          pf_start=args.pf_start, max_size=args.max_size, size_prior=args.size_prior,
                          sample_metric=args.sample_metric, min_joint_separation=args.min_joint_separation,
                          estimate=args.estimate, flow_proposal=args.flow_proposal, fb_relative=args.fb_relative,
-                         flow_support=args.flow_support, flow_seen=args.flow_seen, trial_scales=args.trial_scales)
+                         flow_support=args.flow_support, flow_seen=args.flow_seen, trial_scales=args.trial_scales,
+                         trial_pick=args.trial_pick)
     write_result(res, args.out)
     t = res["time_per_frame"]
     print(json.dumps({"result": str(args.out), "model": res["model"], "frames": len(t),
@@ -470,6 +471,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="mht and single: the optimiser's trial steps per iteration, as multiples of the damped "
                         "Newton step, linearised in one batched call; each hypothesis takes its accepted trial of "
                         "least cost (default: run.TRIAL_SCALES per model kind; 1: the one step of eq. 11)")
+    p.add_argument("--trial-pick", choices=("least", "first"), default="least",
+                   help="with several --trial-scales: each hypothesis takes its accepted trial of least cost "
+                        "(least) or the first accepted in the scales' order (first: a backtracking line search)")
     p.add_argument("--fb-relative", type=float, default=None,
                    help="alpha of a forward-backward flow threshold that grows with the motion (Sundaram et al. "
                         "2010): 1 - exp(-e^2 / (1 + alpha (|w|^2 + |w'|^2))) (default 0.03; 0: a fixed 1 px)")
