@@ -204,7 +204,7 @@ def cmd_cost_slice(args) -> int:
 
 
 def _scales(text: str) -> tuple:
-    """``--trial-scales``: comma-separated positive numbers, the first 1 (the full step)."""
+    """``--trial-scales``: comma-separated positive numbers (the first is the reference step, normally 1)."""
     try:
         v = tuple(float(t) for t in text.split(","))
     except ValueError:
@@ -469,8 +469,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "--no-flow-seen: every node, the paper")
     p.add_argument("--trial-scales", type=_scales, default=None, metavar="S,S,...",
                    help="mht and single: the optimiser's trial steps per iteration, as multiples of the damped "
-                        "Newton step, linearised in one batched call; each hypothesis takes its accepted trial of "
-                        "least cost (default: run.TRIAL_SCALES per model kind; 1: the one step of eq. 11)")
+                        "Newton step, linearised in one batched call; each hypothesis takes one of its accepted trials "
+                        "(--trial-pick) (default: run.TRIAL_SCALES per model kind; 1: the one step of eq. 11)")
     p.add_argument("--trial-pick", choices=("least", "first"), default="least",
                    help="with several --trial-scales: each hypothesis takes its accepted trial of least cost "
                         "(least) or the first accepted in the scales' order (first: a backtracking line search)")

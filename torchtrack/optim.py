@@ -63,8 +63,8 @@ class OptimOptions:
             takes the accepted one of least cost: a parallel backtracking line search, which
             costs one call of T·B rows instead of up to T calls of B rows. The problem's
             ``linearize`` must then take ``rows`` (each row's hypothesis, see
-            ``BodyProblem.linearize``). λ shrinks (Nielsen) when the full step is taken and
-            doubles when only a shorter one is.
+            ``BodyProblem.linearize``). λ shrinks (Nielsen) when the first scale's step is
+            taken and doubles when another one is.
         trial_pick: which accepted trial a hypothesis takes: ``least`` (the least cost) or
             ``first`` (the first in ``trial_scales``' order: a backtracking line search that
             shortens the step only where the longer ones were rejected).
@@ -218,17 +218,17 @@ def _minimize(problem, x0, lower, upper, metric, free, options, callback) -> Opt
         actual = f.repeat(n_trials) - ft if n_trials > 1 else f - ft
         ratio = actual / torch.where(pred.abs() > 0, pred, torch.full_like(pred, tiny))
         step_ok = good.repeat(n_trials) & torch.isfinite(ft) & (pred > 0) & (ratio > opt.accept) & run.repeat(n_trials)
-        if n_trials > 1:                             # each hypothesis's accepted trial of least cost
+        if n_trials > 1:                             # each hypothesis's accepted trial of least cost (or first)
             key = ft if opt.trial_pick == "least" else trial_order
             score = torch.where(step_ok, key, torch.full_like(ft, float("inf"))).view(n_trials, B)
             pick = torch.argmin(score, 0) * B + torch.arange(B, device=dev)     # row of the trial taken
-            full = pick < B                                                     # the full step δ(λ)
+            full = pick < B                                                     # the first scale's step
             xt, dp, ft, gt, Ht, actual, ratio, step_ok = (t.index_select(0, pick) for t in (
                 xt, dp, ft, gt, Ht, actual, ratio, step_ok))
         step_len = torch.sqrt((dp * dp * W).sum(1))
         # λ update (Nielsen): shrink on success, grow on failure
         shrink = torch.clamp(torch.rsub((2 * ratio.clamp(max=1.0) - 1) ** 3, 1), min=1 / 3)
-        if n_trials > 1:                             # a shorter step taken: the full one was rejected
+        if n_trials > 1:                             # another step taken: the first was rejected or costlier
             shrink = torch.where(full, shrink, torch.full_like(shrink, 2.0))
         lam = torch.where(step_ok, lam * shrink, torch.where(run, lam * nu, lam))
         nu = torch.where(step_ok, torch.full_like(nu, 2.0), torch.where(run, nu * 2, nu))

@@ -390,10 +390,13 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "size_prior": init_cfg.body_size(m)}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
+        out["settings"].pop("trial_scales")         # CSS runs its own optimiser settings
+        out["settings"].pop("trial_pick")
     if particle:
         out["settings"].update(particles=pcfg.particles, layers=layers if method == "apf" else 1,
                                survival=survival, diffusion=diffusion, velocity=0.0, start=pf_start)
-        for key in ("directions", "factor", "sample_metric", "min_joint_separation", "flow_support"):   # mht's alone
+        for key in ("directions", "factor", "sample_metric", "min_joint_separation", "flow_support",
+                    "trial_scales", "trial_pick"):       # mht's (and single's) alone
             out["settings"].pop(key)
     out["evaluations_per_frame"] = []
     writer = None
