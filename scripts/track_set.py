@@ -2,7 +2,7 @@
 """Track a set of sequences made from the motion-capture clips and print per-sequence and mean
 errors as JSON: how session 5 judged tracking changes (README, "Tracking").
 
-    python scripts/track_set.py --out DIR [--set ten|heldout|arms|bodies|mocap_arms|far|foreign|foreign_high|foreign_own|all] [--frames 40]
+    python scripts/track_set.py --out DIR [--set ten|heldout|arms|bodies|mocap_arms|far|foreign|foreign_high|foreign_own|foreign_arms|all] [--frames 40]
                                 [--jitter N [--jitter-px 0.001]] [--true-proportions]
                                 [--set-kw velocity=1.0 --set-kw flow_preset='"medium"' ...]
                                 [--cost-kw sigma_flow=6.0 ...]
@@ -22,7 +22,8 @@ wave-right-hand, CMU jumping jacks, martial 04 and 16_15), ``arms`` (the arm exp
 0-3), ``bodies`` (the body experiment with seeds 0-3: mht against ``--set-kw method='"single"'``), ``mocap_arms`` (nine of the body sequences, each tracked with ``--model arm`` on the arm
 that moves more, from the sequence's full clicks), ``far`` (six of the clips seen from 9 m), ``foreign`` (eight clips rendered as a body
 that is not the tracker's: ``synth --body skeleton``), ``foreign_own`` (the same eight with the
-tracker's own body), ``all`` (the first three).
+tracker's own body), ``foreign_arms`` (the arm that moves more of each of those eight foreign bodies,
+tracked with ``--model arm``), ``all`` (the first three).
 """
 import argparse
 import ast
@@ -80,6 +81,8 @@ SETS["far"] = [f"{n}_far" for n in FAR]
 SETS["foreign"] = [f"{n}_fb" for n in FOREIGN]
 SETS["foreign_high"] = [f"{n}_fbh" for n in FOREIGN]
 SETS["foreign_own"] = list(FOREIGN)                 # the same clips with the tracker's own body
+# the foreign bodies' arms (the one that moves more), tracked with --model arm (session 19)
+SETS["foreign_arms"] = [f"{n}_fb:arm" for n in FOREIGN]
 SETS["all"] = list(dict.fromkeys(SETS["ten"] + SETS["heldout"] + SETS["arms"]))
 
 

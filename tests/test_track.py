@@ -768,3 +768,51 @@ def test_lineage_estimate(body_seq):
         track_sequence(body_seq, frames="0:2", method="css", estimate="lineage", progress=False)
     with pytest.raises(InputError, match="--estimate"):
         track_sequence(body_seq, frames="0:2", estimate="best", progress=False)
+
+
+def test_arm_root_options(body_seq, tmp_path, capsys):
+    """``track --model arm --arm-root``: ``fixed`` (the paper's 7-DOF arm) holds the root after the
+    initialisation, ``translate`` tracks the shoulder's position but not the torso's orientation,
+    ``free`` both; an unknown value is one clear error (exit 2, no result)."""
+    from torchtrack.cli import main
+    out = tmp_path / "r.json"
+    moved = {}
+    for root in ("fixed", "translate", "free"):
+        assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--iterations", "3", "--frames", "0:4",
+                     "--model", "arm", "--arm-root", root]) == 0
+        r = json.loads(out.read_text())
+        assert r["settings"]["arm_root"] == root
+        names, H = r["parameters"]["names"], r["hypotheses"]
+        # how far each optimised hypothesis's root moved from the pool row it descends from
+        # (the pool may hold several roots, the initialisation's flips: compare along lineages)
+        step = np.zeros(len(names))
+        for prev, cur in zip(H[:-1], H[1:]):
+            px, cx = np.array(prev["x"]), np.array(cur["x"])
+            step = np.maximum(step, np.abs(cx - px[cur["parent"]]).max(0))
+        moved[root] = {n: float(step[names.index(n)]) for n in ("root_tx", "root_ty", "root_tz", "root_yaw",
+                                                                 "root_pitch", "root_roll")}
+    rot, trans = ("root_yaw", "root_pitch", "root_roll"), ("root_tx", "root_ty", "root_tz")
+    assert all(s < 1e-4 for s in moved["fixed"].values()), moved["fixed"]
+    assert max(moved["translate"][n] for n in trans) > 1e-3 and all(moved["translate"][n] < 1e-4 for n in rot)
+    assert max(moved["free"][n] for n in rot) > 1e-3
+    bad = tmp_path / "bad.json"
+    with pytest.raises(SystemExit) as e:
+        main(["track", str(body_seq), "--out", str(bad), "--quiet", "--model", "arm", "--arm-root", "loose"])
+    assert e.value.code == 2 and "--arm-root" in capsys.readouterr().err and not bad.exists()
+
+
+def test_dynamics_precision_root_sigma():
+    """The dynamical prior's precision: metric / (σ² N) on the free columns, zero elsewhere;
+    ``root_sigma`` replaces σ on the root columns it names (an arm's tracked shoulder), and alone
+    (σ = 0) makes a prior on those columns only."""
+    from torchtrack.track.hypotheses import dynamics_precision
+    metric = torch.tensor([400.0, 400.0, 100.0, 4.0, 9.0])
+    free = torch.tensor([True, True, True, True, False])
+    root = torch.tensor([True, True, False, False, False])
+    p = dynamics_precision(metric, free, 1.0, 10)
+    assert torch.allclose(p, torch.tensor([40.0, 40.0, 10.0, 0.4, 0.0]))
+    q = dynamics_precision(metric, free, 1.0, 10, root, 0.1)
+    assert torch.allclose(q, torch.tensor([4000.0, 4000.0, 10.0, 0.4, 0.0]))
+    r = dynamics_precision(metric, free, 0.0, 10, root, 0.5)
+    assert torch.allclose(r, torch.tensor([160.0, 160.0, 0.0, 0.0, 0.0]))
+    assert dynamics_precision(metric, free, 0.0, 10) is None and dynamics_precision(metric, free, 0.0, 10, root, 0.0) is None

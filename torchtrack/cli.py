@@ -240,7 +240,8 @@ def cmd_track(args) -> int:
                          sample_metric=args.sample_metric, min_joint_separation=args.min_joint_separation,
                          estimate=args.estimate, flow_proposal=args.flow_proposal, fb_relative=args.fb_relative,
                          flow_support=args.flow_support, flow_seen=args.flow_seen, trial_scales=args.trial_scales,
-                         trial_pick=args.trial_pick)
+                         trial_pick=args.trial_pick, arm_root=args.arm_root,
+                         root_dynamics=args.root_dynamics)
     write_result(res, args.out)
     t = res["time_per_frame"]
     print(json.dumps({"result": str(args.out), "model": res["model"], "frames": len(t),
@@ -471,6 +472,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="mht and single: the optimiser's trial steps per iteration, as multiples of the damped "
                         "Newton step, linearised in one batched call; each hypothesis takes one of its accepted trials "
                         "(--trial-pick) (default: run.TRIAL_SCALES per model kind; 1: the one step of eq. 11)")
+    p.add_argument("--arm-root", choices=("fixed", "translate", "free"), default="fixed",
+                   help="an arm model's root after the initialisation: fixed (the paper's 7-DOF arm, a still "
+                        "torso), translate (the shoulder's position tracked too: a torso that moves), free (the "
+                        "torso's orientation too)")
+    p.add_argument("--root-dynamics", type=float, default=0.0,
+                   help="with --arm-root translate or free: sigma (metric units, 1 = 5 cm) of the dynamical prior "
+                        "on the root's translation around its predicted place (0: --dynamics' sigma)")
     p.add_argument("--trial-pick", choices=("least", "first"), default="least",
                    help="with several --trial-scales: each hypothesis takes its accepted trial of least cost "
                         "(least) or the first accepted in the scales' order (first: a backtracking line search)")

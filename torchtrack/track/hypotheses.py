@@ -72,6 +72,8 @@ class MHTConfig:
                                  # so a part that has lost its limb is not held there by the flow (0: off)
     trial_scales: tuple = (1.0,)  # the optimiser's trial steps per iteration (``OptimOptions.trial_scales``)
     trial_pick: str = "least"    # which accepted trial each hypothesis takes (``OptimOptions.trial_pick``)
+    root_dynamics: float = 0.0   # σ (metric units) of the dynamical prior on the root's translation when it is
+                                 # tracked (an arm with ``arm_root="translate"``); 0: ``dynamics``'s
 
 
 @dataclass
@@ -129,12 +131,21 @@ def joint_metric(model, x: torch.Tensor, free: torch.Tensor, layout_metric: torc
     return W + torch.diag_embed(floor * layout_metric.to(W)).expand_as(W)
 
 
-def dynamics_precision(metric: torch.Tensor, free: torch.Tensor, sigma: float, n_nodes: int):
+def dynamics_precision(metric: torch.Tensor, free: torch.Tensor, sigma: float, n_nodes: int,
+                       root: torch.Tensor | None = None, root_sigma: float = 0.0):
     """(D,) precision of the dynamical prior (σ in metric units on the free columns, zero
-    elsewhere), scaled like the objective (a per-node average), or None when σ is 0."""
-    if not sigma:
+    elsewhere; ``root_sigma`` instead on the free columns of the (D,) mask ``root``, when > 0),
+    scaled like the objective (a per-node average), or None when σ is 0 (and root_sigma too)."""
+    if not sigma and not (root_sigma and root is not None):
         return None
-    return torch.where(free.to(metric.device), metric / (sigma ** 2 * n_nodes), torch.zeros_like(metric))
+    fr = free.to(metric.device)
+    if not (root_sigma and root is not None):
+        return torch.where(fr, metric / (sigma ** 2 * n_nodes), torch.zeros_like(metric))
+    s2 = torch.full_like(metric, float(sigma) ** 2)
+    if root_sigma and root is not None:
+        s2 = torch.where(root.to(metric.device), torch.full_like(metric, float(root_sigma) ** 2), s2)
+    keep = fr & (s2 > 0)
+    return torch.where(keep, metric / (s2.clamp_min(1e-30) * n_nodes), torch.zeros_like(metric))
 
 
 def prune(x: torch.Tensor, cost: torch.Tensor, k: int, metric: torch.Tensor, min_separation: float,
@@ -218,6 +229,7 @@ class MultipleHypothesisTracker:
         self.metric = L.metric(**kw)
         self.wf = self.metric[self.free.to(model.device)]
         self.flow_gate = None        # (k, P) with ``flow_support``: the next pool's per-part flow weights
+        self.root_t = torch.tensor([n in ("root_tx", "root_ty", "root_tz") for n in L.names], device=model.device)
 
     def step(self, pool: torch.Tensor, features, prev_pool: torch.Tensor | None = None,
              pool_score: torch.Tensor | None = None) -> FrameResult:
@@ -239,7 +251,7 @@ class MultipleHypothesisTracker:
             pool, prev_pool, fevals = torch.cat([pool[:-1], fit.x]), pp[source], fobj.evaluations
             if pool_score is not None and pool_score.shape[0] == k:
                 pool_score = pool_score[source]
-        prec = dynamics_precision(self.metric, self.free, cfg.dynamics, m.n_nodes)
+        prec = dynamics_precision(self.metric, self.free, cfg.dynamics, m.n_nodes, self.root_t, cfg.root_dynamics)
         gate = self.flow_gate
         if prev_pool is None or gate is None or gate.shape[0] != prev_pool.shape[0]:
             gate = None

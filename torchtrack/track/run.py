@@ -185,7 +185,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    flow_preset: str | None = None, flow_refinement: int | None = None, dynamics: float | None = None, memory: float = 0.0, jumps: int = 0,
                    flow_proposal: int = 0, fb_relative: float | None = None, estimate: str = "frame",
                    sample_flow_from: str = "parent", flow_support: float = 0.0, flow_seen: bool | None = None,
-                   trial_scales: tuple | None = None, trial_pick: str = "least",
+                   trial_scales: tuple | None = None, trial_pick: str = "least", arm_root: str = "fixed",
+                   root_dynamics: float = 0.0,
                    pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
                    k_occ: float | None = None, upright_sigma: float | None = None,
                    track_upright_sigma: float | None = None,
@@ -249,6 +250,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     in one batched call and takes each hypothesis's accepted trial of least cost
     (``OptimOptions.trial_scales``; default ``TRIAL_SCALES`` per model kind: (1, 0.5) for an arm,
     (1,) for a body; (1,): the one step of eq. 11).
+    ``arm_root``: what an arm model tracks of its root after the initialisation: ``fixed`` (the
+    paper's 7-DOF arm, the shoulder's place and the torso's orientation held), ``translate`` (the
+    shoulder's position tracked too, for a torso that moves), ``free`` (the whole root).
     ``flow_preset`` / ``flow_refinement``: the DIS optical flow (``FLOW_DEFAULTS`` per model kind
     when the preset is not given: a body ``medium`` without variational refinement, an arm
     ``ultrafast``; a preset given alone keeps its own refinement)."""
@@ -265,6 +269,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--flow-proposal", flow_proposal >= 0, flow_proposal),
               ("--flow-support", flow_support >= 0, flow_support),
               ("--trial-pick", trial_pick in ("least", "first"), trial_pick),
+              ("--arm-root", arm_root in ("fixed", "translate", "free"), arm_root),
+              ("--root-dynamics", root_dynamics >= 0, root_dynamics),
               ("--trial-scales", trial_scales is None or (len(trial_scales) >= 1 and all(
                   isinstance(t, (int, float)) and math.isfinite(t) and t > 0 for t in trial_scales)), trial_scales),
               ("--fb-relative", fb_relative is None or fb_relative >= 0, fb_relative),
@@ -347,7 +353,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     dynamics=dynamics, memory=memory, jumps=jumps, flow_proposal=flow_proposal,
                     sample_flow_from=sample_flow_from, flow_support=flow_support,
                     trial_scales=tuple(float(t) for t in (TRIAL_SCALES[kind] if trial_scales is None else trial_scales)),
-                    trial_pick=trial_pick,
+                    trial_pick=trial_pick, root_dynamics=root_dynamics,
                     sample_metric=sample_metric or SAMPLE_METRIC_DEFAULTS[kind],
                     min_joint_separation=float(JOINT_SEPARATION_DEFAULTS[kind] if min_joint_separation is None
                                                else min_joint_separation))
@@ -358,8 +364,12 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         cfg.velocity = 0.0
     gen = torch.Generator().manual_seed(seed)
     # the arm's root (the shoulder's place and the torso's orientation) is fixed after the
-    # initialisation: the paper's 7-DOF arm; the body tracks all of x_a
-    free = m.layout.mask("joint") if kind == "arm" else m.layout.mask("x_a")
+    # initialisation: the paper's 7-DOF arm (``arm_root="fixed"``); ``translate`` also tracks the
+    # shoulder's position (a torso that moves), ``free`` the whole root; the body tracks all of x_a
+    free = m.layout.mask("x_a") if kind != "arm" else {
+        "fixed": m.layout.mask("joint"),
+        "translate": m.layout.mask("joint") | torch.tensor([n in ("root_tx", "root_ty", "root_tz") for n in m.layout.names]),
+        "free": m.layout.mask("x_a")}[arm_root]
     if method == "css":
         tracker = CovarianceScaledTracker(m, cam, CSSConfig(hypotheses=cfg.hypotheses, samples=samples, scale=css_scale,
                                                             iterations=iterations), cost, free=free, generator=gen)
@@ -383,6 +393,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "flow_proposal": flow_proposal, "fb_relative": fcfg.fb_relative, "estimate": estimate,
                         "sample_flow_from": sample_flow_from, "flow_support": flow_support,
                         "flow_seen": cost.flow_seen, "trial_scales": list(cfg.trial_scales), "trial_pick": cfg.trial_pick,
+                        "arm_root": arm_root if kind == "arm" else None, "root_dynamics": root_dynamics,
                         "sample_metric": cfg.sample_metric, "min_joint_separation": cfg.min_joint_separation,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
