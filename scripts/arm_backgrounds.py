@@ -3,8 +3,13 @@
 and the means (session 15's check of ``run.FLOW_SIGMA_DEFAULTS`` on backgrounds it was not chosen on).
 
     python scripts/arm_backgrounds.py --out DIR [--data ../shared/data] [--sigmas 3,9] [--seeds 0,1]
+                                      [--set-kw trial_scales='(1.0,)' ...]
+
+``--set-kw``: further ``track_sequence`` keywords (values are Python literals), e.g. to compare a
+default with the setting it replaced (session 19: the optimiser's trial steps).
 """
 import argparse
+import ast
 import json
 from pathlib import Path
 
@@ -26,7 +31,15 @@ def main():
     ap.add_argument("--data", default=str(Path(__file__).resolve().parents[2] / "shared" / "data"))
     ap.add_argument("--sigmas", default="3,9")
     ap.add_argument("--seeds", default="0,1")
+    ap.add_argument("--set-kw", action="append", default=[], metavar="KEY=VALUE")
     args = ap.parse_args()
+    kw = {}
+    for item in args.set_kw:
+        k, _, v = item.partition("=")
+        try:
+            kw[k] = ast.literal_eval(v)
+        except (ValueError, SyntaxError):
+            raise SystemExit(f"arm_backgrounds: --set-kw {item!r} is not KEY=<python literal>") from None
     sigmas = [float(v) for v in args.sigmas.split(",")]
     seeds = [int(v) for v in args.seeds.split(",")]
     rows = []
@@ -40,7 +53,7 @@ def main():
                 make_sequence("arm", seq, background=load_background(path, 640, 480), seed=seed)
             gt = load_gt(seq / "gt.json")
             for s in sigmas:
-                ev = evaluate(track_sequence(seq, model="arm", progress=False, sigma_flow=s, seed=seed), gt)
+                ev = evaluate(track_sequence(seq, model="arm", progress=False, sigma_flow=s, seed=seed, **kw), gt)
                 row = {"background": path.stem, "seed": seed, "sigma_flow": s,
                        **{k: ev[k] for k in ("mpjpe_mm", "error_2d_px", "frames_under_5px")}}
                 rows.append(row)
