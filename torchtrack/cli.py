@@ -477,8 +477,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "torso), translate (the shoulder's position tracked too: a torso that moves), free (the "
                         "torso's orientation too)")
     p.add_argument("--root-dynamics", type=float, default=0.0,
-                   help="with --arm-root translate or free: sigma (metric units, 1 = 5 cm) of the dynamical prior "
-                        "on the root's translation around its predicted place (0: --dynamics' sigma)")
+                   help="sigma (metric units, 1 = 5 cm) of the dynamical prior on the root's translation around "
+                        "its predicted place, where it is tracked (a body; an arm with --arm-root translate or free; "
+                        "default 0: --dynamics' sigma)")
     p.add_argument("--trial-pick", choices=("least", "first"), default="least",
                    help="with several --trial-scales: each hypothesis takes its accepted trial of least cost "
                         "(least) or the first accepted in the scales' order (first: a backtracking line search)")

@@ -72,8 +72,8 @@ class MHTConfig:
                                  # so a part that has lost its limb is not held there by the flow (0: off)
     trial_scales: tuple = (1.0,)  # the optimiser's trial steps per iteration (``OptimOptions.trial_scales``)
     trial_pick: str = "least"    # which accepted trial each hypothesis takes (``OptimOptions.trial_pick``)
-    root_dynamics: float = 0.0   # σ (metric units) of the dynamical prior on the root's translation when it is
-                                 # tracked (an arm with ``arm_root="translate"``); 0: ``dynamics``'s
+    root_dynamics: float = 0.0   # σ (metric units) of the dynamical prior on the root's translation where it
+                                 # is tracked (a body; an arm with ``arm_root`` translate or free); 0: ``dynamics``'s
 
 
 @dataclass
@@ -141,9 +141,8 @@ def dynamics_precision(metric: torch.Tensor, free: torch.Tensor, sigma: float, n
     fr = free.to(metric.device)
     if not (root_sigma and root is not None):
         return torch.where(fr, metric / (sigma ** 2 * n_nodes), torch.zeros_like(metric))
-    s2 = torch.full_like(metric, float(sigma) ** 2)
-    if root_sigma and root is not None:
-        s2 = torch.where(root.to(metric.device), torch.full_like(metric, float(root_sigma) ** 2), s2)
+    s2 = torch.where(root.to(metric.device), torch.full_like(metric, float(root_sigma) ** 2),
+                     torch.full_like(metric, float(sigma) ** 2))
     keep = fr & (s2 > 0)
     return torch.where(keep, metric / (s2.clamp_min(1e-30) * n_nodes), torch.zeros_like(metric))
 

@@ -253,6 +253,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``arm_root``: what an arm model tracks of its root after the initialisation: ``fixed`` (the
     paper's 7-DOF arm, the shoulder's place and the torso's orientation held), ``translate`` (the
     shoulder's position tracked too, for a torso that moves), ``free`` (the whole root).
+    ``root_dynamics``: σ (metric units; 1 = 5 cm) of mht's dynamical prior on the root's
+    translation, where it is tracked (``MHTConfig.root_dynamics``; 0: ``dynamics``' σ).
     ``flow_preset`` / ``flow_refinement``: the DIS optical flow (``FLOW_DEFAULTS`` per model kind
     when the preset is not given: a body ``medium`` without variational refinement, an arm
     ``ultrafast``; a preset given alone keeps its own refinement)."""
