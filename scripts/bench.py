@@ -132,7 +132,12 @@ def bench_optim(args, sync):
     free = L.mask("x_a")
     opts = OptimOptions(max_iter=10, gtol=0, xtol=0, ftol=0)        # exactly 10 iterations
     run = lambda: minimize(BodyProblem(obj), X, lo, hi, W, free, opts)  # noqa: E731
-    return {"optimise_B7_10_iterations_ms": median_ms(run, max(3, args.repeats // 3), warmup=1, sync=sync)}
+    # the same with two trial steps per iteration (OptimOptions.trial_scales; an arm's default in track)
+    opts2 = OptimOptions(max_iter=10, gtol=0, xtol=0, ftol=0, trial_scales=(1.0, 0.5))
+    run2 = lambda: minimize(BodyProblem(obj), X, lo, hi, W, free, opts2)  # noqa: E731
+    reps = max(3, args.repeats // 3)
+    return {"optimise_B7_10_iterations_ms": median_ms(run, reps, warmup=1, sync=sync),
+            "optimise_B7_10_iterations_two_trials_ms": median_ms(run2, reps, warmup=1, sync=sync)}
 
 
 def bench_track(args, sync):
