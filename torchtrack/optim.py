@@ -108,12 +108,10 @@ def _sanitize(x, lower, upper):
     return torch.maximum(torch.minimum(x, upper), lower)
 
 
-def _finite_rows(*ts):
-    ok = None
-    for t in ts:
-        r = torch.isfinite(t).reshape(t.shape[0], -1).all(1)
-        ok = r if ok is None else ok & r
-    return ok
+def _finite_rows(f, g, H):
+    """(B,) bool: rows whose f (B,), g (B, F) and H (B, F, F) are all finite, by one sum per row (a
+    NaN or an infinity anywhere makes it non-finite; so would entries so large that it overflows)."""
+    return torch.isfinite(f + g.sum(1) + H.sum((1, 2)))
 
 
 def minimize(problem, x0: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor, metric: torch.Tensor | None = None,
@@ -190,18 +188,18 @@ def _minimize(problem, x0, lower, upper, metric, free, options, callback) -> Opt
             break
         xf = x.index_select(1, fidx)
         held = ((xf <= lo + tiny) & (g > 0)) | ((xf >= hi - tiny) & (g < 0))        # active set
-        pg = torch.where(held, torch.zeros_like(g), g)
+        pg = torch.where(held, 0.0, g)
         conv_g = (pg.abs() * scale).amax(1) < opt.gtol
         status = torch.where(run & conv_g, GTOL, status)
         run = status == RUNNING
         if not bool(run.any()):
             break
         keep = (~held).to(dt)
-        A = H * keep[:, :, None] * keep[:, None, :] + torch.diag_embed(lam[:, None] * W + torch.rsub(keep, 1) * 1.0)
+        A = H * keep[:, :, None] * keep[:, None, :] + torch.diag_embed(lam[:, None] * W + torch.rsub(keep, 1))
         Lc, info = torch.linalg.cholesky_ex(A)
         good = info == 0
         delta = torch.cholesky_solve(-pg.unsqueeze(-1), torch.where(good[:, None, None], Lc, eye)).squeeze(-1)
-        delta = torch.where(good[:, None], delta, torch.zeros_like(delta))
+        delta = torch.where(good[:, None], delta, 0.0)
         if n_trials == 1:
             xtf = torch.maximum(torch.minimum(xf + delta, hi), lo)
             xt = x.index_copy(1, fidx, xtf)
@@ -216,11 +214,11 @@ def _minimize(problem, x0, lower, upper, metric, free, options, callback) -> Opt
             pred = -((g.repeat(n_trials, 1) * dp).sum(1) + 0.5 * (dp.unsqueeze(1) @ Hr @ dp.unsqueeze(-1)).reshape(-1))
             ft, gt, Ht = problem.linearize(xt, free, rows=trial_rows)
         actual = f.repeat(n_trials) - ft if n_trials > 1 else f - ft
-        ratio = actual / torch.where(pred.abs() > 0, pred, torch.full_like(pred, tiny))
+        ratio = actual / torch.where(pred.abs() > 0, pred, tiny)
         step_ok = good.repeat(n_trials) & torch.isfinite(ft) & (pred > 0) & (ratio > opt.accept) & run.repeat(n_trials)
         if n_trials > 1:                             # each hypothesis's accepted trial of least cost (or first)
             key = ft if opt.trial_pick == "least" else trial_order
-            score = torch.where(step_ok, key, torch.full_like(ft, float("inf"))).view(n_trials, B)
+            score = torch.where(step_ok, key, float("inf")).view(n_trials, B)
             pick = torch.argmin(score, 0) * B + torch.arange(B, device=dev)     # row of the trial taken
             full = pick < B                                                     # the first scale's step
             xt, dp, ft, gt, Ht, actual, ratio, step_ok = (t.index_select(0, pick) for t in (
@@ -229,9 +227,9 @@ def _minimize(problem, x0, lower, upper, metric, free, options, callback) -> Opt
         # λ update (Nielsen): shrink on success, grow on failure
         shrink = torch.clamp(torch.rsub((2 * ratio.clamp(max=1.0) - 1) ** 3, 1), min=1 / 3)
         if n_trials > 1:                             # another step taken: the first was rejected or costlier
-            shrink = torch.where(full, shrink, torch.full_like(shrink, 2.0))
+            shrink = torch.where(full, shrink, 2.0)
         lam = torch.where(step_ok, lam * shrink, torch.where(run, lam * nu, lam))
-        nu = torch.where(step_ok, torch.full_like(nu, 2.0), torch.where(run, nu * 2, nu))
+        nu = torch.where(step_ok, 2.0, torch.where(run, nu * 2, nu))
         iters = iters + run.long()
         if bool(step_ok.any()):
             fn, gn, Hn = ft, gt, Ht
@@ -298,7 +296,7 @@ class LeastSquares:
     def cost(self, x: torch.Tensor, rows: torch.Tensor | None = None) -> torch.Tensor:
         x = self.tie(x)
         r = self._call(self.residual, x, rows)
-        f = 0.5 * self.rho(r * r, self.sigma, self.nu).rho.sum(1)
+        f = 0.5 * self.rho(r * r, self.sigma, self.nu, derivatives=False).rho.sum(1)
         if self.prior is not None:
             f = f + self._call(self.prior, x, rows)[0]
         return f
@@ -386,7 +384,8 @@ class BodyProblem:
         E = res.edge
         if E.rows is not None and E.rows.shape[0]:
             a = E.assoc
-            R = obj.rho(E.residual ** 2, cfg.sigma_edge, cfg.nu)
+            R = E.robust if E.robust is not None and E.robust.d1 is not None else obj.rho(
+                E.residual ** 2, cfg.sigma_edge, cfg.nu)
             e = E.residual
             gk = a.per_node(E.coeff * R.d1 * e)                     # Σ_a π ρ' e, per rim point
             hk = a.per_node(E.coeff * (R.d1 + 2 * R.d2 * e * e).clamp_min(0))
@@ -401,7 +400,7 @@ class BodyProblem:
         if Fl is not None and Fl.rows is not None and Fl.batch.numel():
             r = Fl.residual
             s = (r * r).sum(-1)
-            R = obj.rho_f(s, cfg.sigma_flow, cfg.nu)
+            R = Fl.robust if Fl.robust is not None and Fl.robust.d1 is not None else obj.rho_f(s, cfg.sigma_flow, cfg.nu)
             # κ [ρ' JᵀJ + 2 ρ''₊ (Jᵀr)(Jᵀr)ᵀ]: three rows per node (the two of J, and Jᵀr), the
             # gradient κ ρ' Jᵀr on the third
             w1, w3 = Fl.coeff * R.d1, 2 * Fl.coeff * R.d2.clamp_min(0)
@@ -420,6 +419,6 @@ class BodyProblem:
                 w = torch.stack([w1, w1, w3], 1).reshape(-1)
                 H = H + weighted_gram(Fl.batch.repeat_interleave(3), rows, w, B)
         g, H = g / N, H / N
-        gp, hp = obj.prior_gradient_hessian(x, rows=rows)
+        gp, hp = res.prior_derivatives
         fidx = self._free_index(free, x.device)
         return res.cost, g + gp.index_select(1, fidx), H + torch.diag_embed(hp.index_select(1, fidx))

@@ -46,7 +46,7 @@ from ..model import BodyModel
 from ..model.body import RigidRows
 from ..model.kinematics import TILT
 from .association import EdgeAssociation, associate_edges
-from .robust import robust
+from .robust import Rho, robust
 from .visibility import RimPoints, Visibility, node_visibility, rim_points
 
 
@@ -119,6 +119,7 @@ class EdgeBlock:
         rows: ∂e/∂x per rim point (the same for all its candidates), or None: a (K, Dc) tensor,
             or ``RigidRows`` (factored per part; kinematic columns) whose ``dense()`` is that tensor.
         rim: the K rim points (``RimPoints``) the candidates belong to.
+        robust: ``Rho`` of the edge term's ρ at e², with its derivatives when linearised (else None).
         jacobian: (K, Dc), ``rows`` as a tensor (formed on first use).
     """
 
@@ -127,6 +128,7 @@ class EdgeBlock:
     coeff: torch.Tensor
     rows: "torch.Tensor | RigidRows | None" = None
     rim: RimPoints | None = None
+    robust: Rho | None = None
 
     @property
     def jacobian(self) -> torch.Tensor | None:
@@ -140,6 +142,7 @@ class FlowBlock:
     Attributes:
         batch, node: (M,) indices; residual: (M, 2); coeff: (M,) λ_f κ (flow consistency);
         rows: ∂(r̄ − r)/∂x = −∂r/∂x, or None: a (M, 2, Dc) tensor or ``RigidRows``.
+        robust: ``Rho`` of the flow term's ρ at |r̄ − r|², with its derivatives when linearised.
         jacobian: (M, 2, Dc), ``rows`` as a tensor (formed on first use).
     """
 
@@ -148,6 +151,7 @@ class FlowBlock:
     residual: torch.Tensor
     coeff: torch.Tensor
     rows: "torch.Tensor | RigidRows | None" = None
+    robust: Rho | None = None
 
     @property
     def jacobian(self) -> torch.Tensor | None:
@@ -163,7 +167,8 @@ def _dense(block):
 
 @dataclass
 class CostResult:
-    """Cost of a pool. ``cost``: (B,); ``terms``: name → (B,) (already divided by N)."""
+    """Cost of a pool. ``cost``: (B,); ``terms``: name → (B,) (already divided by N);
+    ``prior_derivatives``: the prior's gradient (B, D) and Hessian diagonal (B, D) when linearised."""
 
     cost: torch.Tensor
     terms: dict
@@ -174,6 +179,7 @@ class CostResult:
     rho_out: float
     cols: torch.Tensor | None = None
     state: object = field(default=None, repr=False)
+    prior_derivatives: tuple | None = None
 
 
 class Objective:
@@ -319,14 +325,17 @@ class Objective:
                 pb = bj if self.flow_target.shape[0] == B else torch.zeros_like(bj)
             res = self.flow_target[pb, nj] - uv[bj, nj]                             # (M, 2)
             wf = cfg.flow_weight * self.flow_conf[pb, nj]
-            q = 0.5 * wf * self.rho_f((res * res).sum(-1), cfg.sigma_flow, cfg.nu).rho
+            Rf = self.rho_f((res * res).sum(-1), cfg.sigma_flow, cfg.nu, derivatives=linearize)
+            q = 0.5 * wf * Rf.rho
             terms["flow"] = x.new_zeros(B).index_add_(0, bj, q) / N
             Jf = m.image_jacobian_rows(x, st, cam, bj, nj, cols) if linearize else None
             flow_blk = FlowBlock(bj, nj, res, wf, Jf.combine(-Jf.M) if isinstance(Jf, RigidRows) else
-                                 (None if Jf is None else -Jf))
-        terms["prior"] = self.prior(x, rows)
+                                 (None if Jf is None else -Jf), Rf)
+        fp, gp, hp = self.prior_gradient_hessian(x, value=True, rows=rows)
+        terms["prior"] = fp
         cost = sum(terms.values())
-        return CostResult(cost, terms, vis, edge_blk, flow_blk, N, self.rho_out, cols, st)
+        return CostResult(cost, terms, vis, edge_blk, flow_blk, N, self.rho_out, cols, st,
+                          (gp, hp) if linearize else None)
 
     def _edge_terms(self, x, st, uv, depth, vis, linearize: bool, cols):
         """The edge term, on the rim points between contour nodes, and the node-count terms
@@ -341,7 +350,8 @@ class Objective:
         assoc = associate_edges(self.features, rim.uv, d, b, n, cfg.window, cfg.samples, cfg.edge_threshold,
                                 cfg.mb_floor, self.maps)
         e = assoc.offset
-        r = self.rho(e * e, cfg.sigma_edge, cfg.nu).rho
+        Re = self.rho(e * e, cfg.sigma_edge, cfg.nu, derivatives=linearize)
+        r = Re.rho
         weak = cfg.weak_edge_cost * torch.rsub(assoc.weight, 1) * self.rho_out                # (C,) constant per candidate
         q = r + weak
         T = cfg.assign_temperature * cfg.nu
@@ -361,7 +371,7 @@ class Objective:
         const = assoc.per_node(pi * weak) + pi0 * q0                                 # (K,)
         p = 0.5 * (assoc.per_node(pi * r) + const)                                  # (K,)
         edge = x.new_zeros(B).index_add_(0, b, p)
-        edge_blk = EdgeBlock(assoc, e, coeff, None, rim)
+        edge_blk = EdgeBlock(assoc, e, coeff, None, rim, Re)
         if linearize:                            # J only at the rows used (m.image_jacobian_rows)
             Jr = m.image_jacobian_rows(x, st, cam, b, rim.node_a, cols, rim.node_b, rim.t)    # (K, 2, Dc), t held fixed
             if isinstance(Jr, RigidRows):                                           # e = dᵀ(target − uv): −dᵀ M

@@ -92,9 +92,9 @@ def _zbuffer_pixel(uv: torch.Tensor, scale: float, h: int, w: int) -> torch.Tens
     """(...) long: row-major index of the z-buffer pixel (h × w, at ``scale``) nearest to image
     points uv (..., 2), clamped to the buffer."""
     low = (uv + 0.5) * scale - 0.5
-    px = low[..., 0].round().clamp(0, w - 1).long()
-    py = low[..., 1].round().clamp(0, h - 1).long()
-    return py * w + px
+    lim = torch.tensor([w - 1, h - 1], dtype=uv.dtype, device=uv.device)
+    p = low.round().clamp_min(0).minimum(lim).long()                   # (..., 2): column, row
+    return (p * torch.tensor([1, w], device=uv.device)).sum(-1)
 
 
 def keys_at(zkeys: torch.Tensor, uv: torch.Tensor, batch: torch.Tensor, scale: float) -> torch.Tensor:

@@ -81,7 +81,7 @@ class TreeKinematics:
         ptr = torch.cat([parent, torch.tensor([F], device=parent.device)])
         rounds = []
         while bool((ptr[:F] != F).any()):
-            rounds.append(ptr[:F].clone())
+            rounds.append(ptr.clone())                                  # (F + 1,): slot F maps to itself
             ptr = ptr[ptr]
         self.rounds = rounds
         self.bottom = S.new_tensor([0.0, 0.0, 0.0, 1.0]).view(1, 1, 1, 4)
@@ -98,10 +98,9 @@ class TreeKinematics:
             R = self.SR.unsqueeze(1).expand(F, B, 3, 3)
             t = self.St.unsqueeze(1).expand(F, B, 3)
         T = torch.cat([torch.cat([R, t.unsqueeze(-1)], -1), self.bottom.expand(F, B, 1, 4)], -2)   # (F, B, 4, 4)
-        eye = self.eye.expand(1, B, 4, 4)
-        T = torch.cat([T, eye], 0)                                      # slot F: the identity
+        T = torch.cat([T, self.eye.expand(1, B, 4, 4)], 0)              # slot F: the identity (stays one)
         for ptr in self.rounds:
-            T = torch.cat([T.index_select(0, ptr) @ T[:F], eye], 0)
+            T = T.index_select(0, ptr) @ T
         return T[:F]
 
 
