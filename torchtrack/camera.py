@@ -126,9 +126,22 @@ class Camera:
         return cam, Q.to(self.K.dtype)
 
     # ---------------------------------------------------------------- geometry
+    def _extrinsics(self, like: torch.Tensor) -> tuple:
+        """Rᵀ, t and R in ``like``'s dtype and device, made once (and again only if R or t is
+        replaced or changed in place, or asked for in another dtype or device): a conversion
+        costs an operation even when there is nothing to convert."""
+        c = self.__dict__.get("_xcache")
+        key = (self.R._version, self.t._version, like.dtype, like.device)
+        if c is None or c[0] is not self.R or c[1] is not self.t or c[2] != key:
+            R = self.R.to(like)
+            c = (self.R, self.t, key, (R.T, self.t.to(like), R))
+            self.__dict__["_xcache"] = c
+        return c[3]
+
     def to_camera(self, points: torch.Tensor) -> torch.Tensor:
         """World points (..., 3) → camera coordinates (..., 3)."""
-        return points @ self.R.T.to(points) + self.t.to(points)
+        RT, t, _ = self._extrinsics(points)
+        return points @ RT + t
 
     def unproject(self, uv: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
         """World points (..., 3) at camera depth ``depth`` (...) on the viewing rays of pixels uv (..., 2)."""
@@ -170,14 +183,14 @@ class Camera:
 
     def project_jacobian(self, points: torch.Tensor) -> torch.Tensor:
         """∂uv/∂(world point), (..., 2, 3), for points (..., 3)."""
-        pc = self.to_camera(points)
+        RT, t, R = self._extrinsics(points)
+        pc = points @ RT + t
         fx, sk, _, fy, _ = self._intrinsics()
         X, Y, Z = pc.unbind(-1)
         iz = torch.reciprocal(Z.clamp_min(1e-6))
         zero = torch.zeros_like(X)
-        du = torch.stack([fx * iz, sk * iz, -(fx * X + sk * Y) * iz * iz], dim=-1)
-        dv = torch.stack([zero, fy * iz, -fy * Y * iz * iz], dim=-1)
-        return torch.stack([du, dv], dim=-2) @ self.R.to(pc)
+        J = torch.stack([fx * iz, sk * iz, -(fx * X + sk * Y) * iz * iz, zero, fy * iz, -fy * Y * iz * iz], dim=-1)
+        return J.view(X.shape + (2, 3)) @ R
 
     def in_image(self, uv: torch.Tensor) -> torch.Tensor:
         """(..., 2) pixels → (...,) bool, inside the image rectangle."""

@@ -277,7 +277,7 @@ def decode_keys(key: torch.Tensor, dtype=torch.float32) -> tuple[torch.Tensor, t
     """Keys of ``zbuffer_keys`` → depth (+inf where empty) and label (−1 where empty)."""
     hit = key != EMPTY_KEY
     z = (key >> _LABEL_BITS).to(dtype) * DEPTH_QUANTUM                 # keys are non-negative
-    return torch.where(hit, z, torch.full_like(z, float("inf"))), torch.where(hit, key & (_LABELS - 1), -1).long()
+    return torch.where(hit, z, float("inf")), torch.where(hit, key & (_LABELS - 1), -1).long()
 
 
 def zbuffer(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, face_label: torch.Tensor,

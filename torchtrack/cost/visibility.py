@@ -78,9 +78,7 @@ def occluding_contour(front: torch.Tensor, neighbours: torch.Tensor) -> torch.Te
     Args:
         front: (B, N) front-facing mask. neighbours: (N, 4) grid neighbours of each node.
     """
-    back = ~front
-    return front & (back[:, neighbours[:, 0]] | back[:, neighbours[:, 1]] | back[:, neighbours[:, 2]]
-                    | back[:, neighbours[:, 3]])
+    return front & ~front[:, neighbours].all(-1)                        # not every neighbour front-facing
 
 
 def zbuffer_size(width: int, height: int, scale: float) -> tuple[int, int]:
