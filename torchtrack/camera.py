@@ -20,9 +20,7 @@ from .errors import InputError, read_json
 
 def in_rect(uv: torch.Tensor, width: float, height: float) -> torch.Tensor:
     """(..., 2) pixels → (...,) bool, inside a width × height image (pixel centres at integers)."""
-    hi = torch.tensor([width - 0.5, height - 0.5], dtype=uv.dtype if uv.is_floating_point() else torch.float64,
-                      device=uv.device)
-    return ((uv >= -0.5) & (uv <= hi)).all(-1)
+    return (uv[..., 0] >= -0.5) & (uv[..., 0] <= width - 0.5) & (uv[..., 1] >= -0.5) & (uv[..., 1] <= height - 0.5)
 
 
 class Camera:

@@ -44,20 +44,21 @@ class Raster:
 def _bboxes(P: torch.Tensor, width: int, height: int, near: float):
     """Clipped integer pixel boxes of triangles P: (3, 3, T) (coordinate u, v, z × vertex ×
     triangle; every row contiguous, so that each operation runs over T contiguous values);
-    returns x0, y0, w, h, count (T,) int (h = 0 where w = 0). The u and v rows go through
-    each operation together, as (2, T)."""
-    uv = P[:2]                                                          # (2, 3, T)
-    lo, hi = uv.amin(1), uv.amax(1)                                     # (2, T): u and v
-    lim = torch.tensor([[width - 1], [height - 1]], dtype=P.dtype, device=P.device)
-    keep = (P[2].amin(0) > near) & torch.isfinite(lo + hi).all(0)
-    lo, hi = lo.ceil(), hi.floor()
-    keep &= (hi >= 0).all(0) & (lo <= lim).all(0)
-    xy0 = torch.where(keep, lo, 0).clamp(min=0).minimum(lim).int()      # x0, y0
-    xy1 = torch.where(keep, hi, -1).clamp(min=-1).minimum(lim).int()    # x1, y1
-    wh = (xy1 - xy0 + 1).clamp_min(0)
-    w = wh[0]
-    h = torch.where(w > 0, wh[1], 0)
-    return xy0[0], xy0[1], w, h, w * h
+    returns x0, y0, w, h, count (T,) int (h = 0 where w = 0)."""
+    (u0, u1, u2), (v0, v1, v2), (z0, z1, z2) = (c.unbind(0) for c in P.unbind(0))
+    keep = (torch.minimum(torch.minimum(z0, z1), z2) > near) & torch.isfinite(u0 + u1 + u2 + v0 + v1 + v2)
+    lox = torch.minimum(torch.minimum(u0, u1), u2).ceil()
+    loy = torch.minimum(torch.minimum(v0, v1), v2).ceil()
+    hix = torch.maximum(torch.maximum(u0, u1), u2).floor()
+    hiy = torch.maximum(torch.maximum(v0, v1), v2).floor()
+    keep &= (hix >= 0) & (lox <= width - 1) & (hiy >= 0) & (loy <= height - 1)
+    x0 = torch.where(keep, lox, 0).clamp(0, width - 1).int()
+    y0 = torch.where(keep, loy, 0).clamp(0, height - 1).int()
+    x1 = torch.where(keep, hix, -1).clamp(-1, width - 1).int()
+    y1 = torch.where(keep, hiy, -1).clamp(-1, height - 1).int()
+    w = (x1 - x0 + 1).clamp_min(0)
+    h = torch.where(w > 0, (y1 - y0 + 1).clamp_min(0), 0)
+    return x0, y0, w, h, w * h
 
 
 def _chunks(count, max_fragments):
@@ -77,20 +78,24 @@ def _plane_coefficients(P: torch.Tensor) -> torch.Tensor:
     ``_bboxes``). Degenerate triangles get coefficients that put every pixel outside.
 
     λ_i is the edge function of the edge opposite vertex i, from v_{i+1} to v_{i+2}, over the
-    doubled signed area; the three edges go through each operation together, as (3, T)."""
+    doubled signed area."""
     u, v, z = P.unbind(0)                                                   # (3, T) each: vertex × triangle
     e1u, e1v, e2u, e2v = u[1] - u[0], v[1] - v[0], u[2] - u[0], v[2] - v[0]
     area = e1u * e2v - e1v * e2u                                            # doubled signed area
     ok = area.abs() > 1e-12
     inv = torch.where(ok, torch.reciprocal(torch.where(ok, area, 1.0)), 0.0)
-    ua, va, ub, vb = u.roll(-1, 0), v.roll(-1, 0), u.roll(-2, 0), v.roll(-2, 0)   # row i: v_{i+1}, v_{i+2}
-    du, dv = ub - ua, vb - va
-    L = torch.stack([(-dv) * inv, du * inv, (dv * ua - du * va) * inv])   # (3, 3, T): a, b, c × edge i
-    t = L / z                                                               # each λ_i's plane over z_i
-    iz = t[:, 0] + t[:, 1] + t[:, 2]                                        # (3, T): 1/z's a, b, c
-    fill = torch.tensor([[0.0], [0.0], [-1.0]], dtype=P.dtype, device=P.device)
-    lam0 = torch.where(ok, L[:, 0], fill)                                   # degenerate: λ0 = −1 everywhere
-    return torch.cat([lam0, L[:, 1], iz])
+    rows, iz = [], None
+    for i in range(3):
+        a, b = (i + 1) % 3, (i + 2) % 3                                     # the edge v_a → v_b
+        du, dv = u[b] - u[a], v[b] - v[a]
+        L = ((-dv) * inv, du * inv, (dv * u[a] - du * v[a]) * inv)          # λ_i's a, b, c
+        if i == 0:
+            rows += [torch.where(ok, L[0], 0.0), torch.where(ok, L[1], 0.0), torch.where(ok, L[2], -1.0)]
+        elif i == 1:
+            rows += list(L)
+        t = [c / z[i] for c in L]
+        iz = t if iz is None else [p + q for p, q in zip(iz, t)]
+    return torch.stack(rows + iz)
 
 
 def _fragments(ids, coef, x0, y0, w, count):
@@ -103,12 +108,13 @@ def _fragments(ids, coef, x0, y0, w, count):
     dy = torch.div(k, ww, rounding_mode="floor")
     px = x0.index_select(0, fid) + (k - dy * ww)
     py = y0.index_select(0, fid) + dy
-    c = coef.index_select(1, fid).view(3, 3, -1)              # (plane, a b c, M)
-    planes = c[:, 0] * px.to(c.dtype) + c[:, 1] * py.to(c.dtype) + c[:, 2]     # (3, M): λ0, λ1, 1/z
-    l0, l1 = planes[0], planes[1]
+    c = coef.index_select(1, fid)                             # (9, M)
+    qx, qy = px.to(c.dtype), py.to(c.dtype)
+    l0 = c[0] * qx + c[1] * qy + c[2]
+    l1 = c[3] * qx + c[4] * qy + c[5]
+    iz = c[6] * qx + c[7] * qy + c[8]
     keep = torch.nonzero((l0 >= 0) & (l1 >= 0) & (l0 + l1 <= 1)).squeeze(1)
-    return (fid.index_select(0, keep), px.index_select(0, keep), py.index_select(0, keep),
-            *planes.index_select(1, keep).unbind(0))
+    return tuple(a.index_select(0, keep) for a in (fid, px, py, l0, l1, iz))
 
 
 def rasterize(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, width: int, height: int,

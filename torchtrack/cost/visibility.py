@@ -72,13 +72,21 @@ def back_facing(nodes: torch.Tensor, normals: torch.Tensor, camera_center: torch
     return facing_values(nodes, normals, camera_center) >= 0
 
 
+CONTOUR_GATHER = 20_000     # masks of up to this many nodes: the neighbours in one (B, N, 4) gather
+                            # (faster for a tracker's small pool; four gathers beat it on large ones)
+
+
 def occluding_contour(front: torch.Tensor, neighbours: torch.Tensor) -> torch.Tensor:
     """(B, N) bool: front-facing nodes with a back-facing grid neighbour.
 
     Args:
         front: (B, N) front-facing mask. neighbours: (N, 4) grid neighbours of each node.
     """
-    return front & ~front[:, neighbours].all(-1)                        # not every neighbour front-facing
+    if front.numel() <= CONTOUR_GATHER:                                  # one gather of all four
+        return front & ~front[:, neighbours].all(-1)
+    back = ~front
+    return front & (back[:, neighbours[:, 0]] | back[:, neighbours[:, 1]] | back[:, neighbours[:, 2]]
+                    | back[:, neighbours[:, 3]])
 
 
 def zbuffer_size(width: int, height: int, scale: float) -> tuple[int, int]:
@@ -90,9 +98,9 @@ def _zbuffer_pixel(uv: torch.Tensor, scale: float, h: int, w: int) -> torch.Tens
     """(...) long: row-major index of the z-buffer pixel (h × w, at ``scale``) nearest to image
     points uv (..., 2), clamped to the buffer."""
     low = (uv + 0.5) * scale - 0.5
-    lim = torch.tensor([w - 1, h - 1], dtype=uv.dtype, device=uv.device)
-    p = low.round().clamp_min(0).minimum(lim).long()                   # (..., 2): column, row
-    return (p * torch.tensor([1, w], device=uv.device)).sum(-1)
+    px = low[..., 0].round().clamp(0, w - 1).long()
+    py = low[..., 1].round().clamp(0, h - 1).long()
+    return py * w + px
 
 
 def keys_at(zkeys: torch.Tensor, uv: torch.Tensor, batch: torch.Tensor, scale: float) -> torch.Tensor:
