@@ -48,6 +48,25 @@ def test_project_jacobian_matches_finite_differences():
         assert torch.allclose(J[..., j], fd, atol=1e-5)
 
 
+def test_cached_extrinsics_follow_changes_and_dtypes():
+    """The camera keeps R, Rᵀ and t per dtype and device: projections follow an R or t changed in
+    place or replaced, and a float64 point gets float64 results from a float32 camera."""
+    cam = Camera.look_at([1.0, -0.5, -3.0], [0, 0, 0])
+    p = torch.tensor([[0.1, 0.2, 0.3], [-0.2, 0.1, 0.5]])
+    uv0 = cam.project(p)[0]
+    fresh = lambda c: Camera(c.K.clone(), c.R.clone(), c.t.clone(), c.width, c.height)  # noqa: E731
+    cam.t += torch.tensor([0.1, 0.0, 0.2])                             # in place
+    assert not torch.allclose(cam.project(p)[0], uv0)
+    assert torch.equal(cam.project(p)[0], fresh(cam).project(p)[0])
+    assert torch.equal(cam.project_jacobian(p), fresh(cam).project_jacobian(p))
+    cam.R = Camera.look_at([0.0, 0.0, -3.0], [0, 0, 0]).R               # replaced
+    assert torch.equal(cam.to_camera(p), fresh(cam).to_camera(p))
+    assert torch.equal(cam.project_jacobian(p), fresh(cam).project_jacobian(p))
+    p64 = p.double()
+    assert cam.to_camera(p64).dtype == torch.float64 and cam.project_jacobian(p64).dtype == torch.float64
+    assert torch.allclose(cam.to_camera(p64), p64 @ cam.R.double().T + cam.t.double())
+
+
 def test_look_at_centres_target_and_keeps_rows_vertical():
     cam = Camera.look_at([2.0, -1.5, -3.0], [0.0, 0.0, 4.0], 640, 480, dtype=torch.float64)
     uv, z = cam.project(torch.tensor([[0.0, 0.0, 4.0]], dtype=torch.float64))

@@ -35,6 +35,13 @@ def test_rho_derivatives_and_limits(fn):
     assert (r.d1 > 0).all()                                      # increasing
 
 
+@pytest.mark.parametrize("fn", [lorentzian, leclerc, gaussian])
+def test_rho_without_derivatives_is_the_same_rho(fn):
+    s = torch.linspace(0, 30, 61)
+    r, r0 = fn(s, 1.7, 2.5), fn(s, 1.7, 2.5, derivatives=False)
+    assert torch.equal(r0.rho, r.rho) and r0.d1 is None and r0.d2 is None
+
+
 def test_robust_shapes():
     s = torch.tensor([0.0, 1.0, 100.0, 1e6], dtype=torch.float64)
     le = leclerc(s, 1.0, 1.0).rho
@@ -641,6 +648,47 @@ def test_cost_of_a_frame_without_edges_is_finite():
     assert res.edge.assoc.offset.numel() == 0
     assert torch.isfinite(res.cost).all() and (res.terms["edge"] > 0).all()
     assert torch.isfinite(res.edge.jacobian).all()
+
+
+def test_contour_of_small_and_large_masks():
+    """``occluding_contour``'s one-gather form (masks up to ``CONTOUR_GATHER`` nodes) and its
+    four-gather form (larger ones) agree with a direct loop over the neighbours."""
+    from torchtrack.cost import visibility as V
+    g = torch.Generator().manual_seed(0)
+    N = 2000
+    nb = torch.randint(0, N, (N, 4), generator=g)
+    front = torch.rand(12, N, generator=g) > 0.4                      # 24 000 nodes: the large form
+    assert front.numel() > V.CONTOUR_GATHER >= front[:2].numel()
+    want = front.clone()
+    for b in range(front.shape[0]):
+        want[b] = front[b] & ~torch.stack([front[b, nb[:, j]] for j in range(4)]).all(0)
+    assert torch.equal(occluding_contour(front, nb), want)
+    assert torch.equal(torch.cat([occluding_contour(front[i:i + 2], nb) for i in range(0, 12, 2)]), want)
+
+
+def test_linearised_blocks_keep_rho_and_prior_derivatives(scene):
+    """A linearisation keeps the edge and flow terms' ρ with ρ' and ρ'' at its residuals and the
+    prior's gradient and Hessian diagonal: what the optimiser would otherwise recompute."""
+    m, cam, f, xp, x = scene
+    L = m.layout
+    mu = x + 0.05 * L.mask("joint").to(x)
+    obj = Objective(m, cam, f, CostConfig(pose_sigma=1.0), x_prev=xp[None], prior_mean=mu,
+                    prior_precision=torch.full((L.dim,), 3.0))
+    X = x.expand(2, -1).clone()
+    X[1, L.index("l_elbow_flex")] += 5 * D
+    res = obj.evaluate(X, linearize=True, cols=L.mask("x_a"))
+    e = res.edge.residual
+    want = obj.rho(e * e, obj.cfg.sigma_edge, obj.cfg.nu)
+    assert all(torch.equal(a, b) for a, b in zip(res.edge.robust, want))
+    r = res.flow.residual
+    want = obj.rho_f((r * r).sum(-1), obj.cfg.sigma_flow, obj.cfg.nu)
+    assert all(torch.equal(a, b) for a, b in zip(res.flow.robust, want))
+    g, h = obj.prior_gradient_hessian(X)
+    assert torch.equal(res.prior_derivatives[0], g) and torch.equal(res.prior_derivatives[1], h)
+    assert float(g.abs().max()) > 0
+    plain = obj.evaluate(X)
+    assert plain.prior_derivatives is None and plain.edge.robust.d1 is None
+    assert torch.equal(plain.cost, res.cost)
 
 
 def test_rows_map_trial_points_to_their_hypotheses(scene):

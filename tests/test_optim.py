@@ -133,6 +133,16 @@ def test_never_violates_bounds_or_returns_nan():
         assert all(names[i] == "nonfinite" for i in torch.nonzero(bad_rows).squeeze(1).tolist())
 
 
+def test_finite_rows_catches_any_nan_or_infinity():
+    from torchtrack.optim import _finite_rows
+    f, g, H = torch.zeros(5, dtype=f64), torch.ones(5, 3, dtype=f64), torch.ones(5, 3, 3, dtype=f64)
+    f[1] = float("nan")
+    g[2, 0] = float("inf")
+    H[3, 0, 1], H[3, 2, 2] = float("inf"), -float("inf")              # infinities of both signs
+    H[4, 1, 0] = float("nan")
+    assert _finite_rows(f, g, H).tolist() == [True, False, False, False, False]
+
+
 def test_degenerate_problems_stay_finite():
     x0 = torch.randn(3, 4, dtype=f64)
     lim = torch.full((4,), 2.0, dtype=f64)
