@@ -293,6 +293,31 @@ def test_track_cli_trial_scales(body_seq, tmp_path, capsys):
         assert not bad.exists()
 
 
+def test_track_cli_ftol(body_seq, tmp_path, capsys):
+    """``track --ftol f`` reaches the optimiser: with f = 1 every hypothesis stops at its first
+    accepted step, so a frame evaluates fewer hypotheses than with the default (every iteration,
+    ``run.FTOL``); the value is recorded; a negative or NaN one is one clear error, exit 2, no result."""
+    from torchtrack.cli import main
+    from torchtrack.track.run import FTOL
+    out = tmp_path / "r.json"
+    base = ["track", str(body_seq), "--out", str(out), "--quiet", "--iterations", "4", "--frames", "0:3",
+            "--model", "arm"]
+    assert main(base) == 0
+    r0 = json.loads(out.read_text())
+    assert r0["settings"]["ftol"] == FTOL["arm"]
+    assert main(base + ["--ftol", "1"]) == 0
+    r1 = json.loads(out.read_text())
+    assert r1["settings"]["ftol"] == 1.0
+    assert sum(r1["evaluations_per_frame"][1:]) < sum(r0["evaluations_per_frame"][1:])
+    bad = tmp_path / "bad.json"
+    for value in ("-1", "nan"):
+        capsys.readouterr()
+        assert main(["track", str(body_seq), "--out", str(bad), "--quiet", "--frames", "0:2", "--ftol", value]) == 2
+        err = capsys.readouterr().err
+        assert "--ftol" in err and "Traceback" not in err
+        assert not bad.exists()
+
+
 def test_flow_refinement_reaches_dis(body_seq):
     """``flow_refinement`` sets DIS's variational refinement: 0 leaves the medium preset's patch
     flow unsmoothed (a different field), None keeps the preset's own (the same field as before)."""

@@ -241,7 +241,7 @@ def cmd_track(args) -> int:
                          estimate=args.estimate, flow_proposal=args.flow_proposal, fb_relative=args.fb_relative,
                          flow_support=args.flow_support, flow_seen=args.flow_seen, trial_scales=args.trial_scales,
                          trial_pick=args.trial_pick, arm_root=args.arm_root,
-                         root_dynamics=args.root_dynamics)
+                         root_dynamics=args.root_dynamics, ftol=args.ftol)
     write_result(res, args.out)
     t = res["time_per_frame"]
     print(json.dumps({"result": str(args.out), "model": res["model"], "frames": len(t),
@@ -514,6 +514,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--directions", type=int, help="ns (paper: 3 body, 1 arm)")
     p.add_argument("--factor", type=int, help="pf (paper: 1)")
     p.add_argument("--iterations", type=int, default=6, help="optimiser iterations per frame")
+    p.add_argument("--ftol", type=float, default=None,
+                   help="mht and single: a hypothesis stops when an accepted step lowers its cost by less than "
+                        "ftol (1 + |f|), and a frame's optimisation when all have (default: run.FTOL per model "
+                        "kind; 1e-12: all --iterations)")
     p.add_argument("--velocity", type=float, default=1.0,
                    help="constant-velocity prediction of each hypothesis by its lineage's last motion, times this (0: none, as in the paper)")
     p.add_argument("--frames", help="A:B, frames to track (default all)")

@@ -72,6 +72,9 @@ class MHTConfig:
                                  # so a part that has lost its limb is not held there by the flow (0: off)
     trial_scales: tuple = (1.0,)  # the optimiser's trial steps per iteration (``OptimOptions.trial_scales``)
     trial_pick: str = "least"    # which accepted trial each hypothesis takes (``OptimOptions.trial_pick``)
+    ftol: float = 1e-12          # the optimiser stops a hypothesis whose accepted step lowers its cost by
+                                 # less than ftol (1 + |f|) (``OptimOptions.ftol``); the frame's optimisation
+                                 # ends when every hypothesis has stopped
     root_dynamics: float = 0.0   # σ (metric units) of the dynamical prior on the root's translation where it
                                  # is tracked (a body; an arm with ``arm_root`` translate or free); 0: ``dynamics``'s
 
@@ -260,7 +263,7 @@ class MultipleHypothesisTracker:
                         prior_mean=None if prec is None else pool, prior_precision=prec, flow_gate=gate)
         res = minimize(BodyProblem(obj), pool, self.lower, self.upper, self.metric, self.free,
                        OptimOptions(max_iter=cfg.iterations, trial_scales=tuple(cfg.trial_scales),
-                                    trial_pick=cfg.trial_pick))
+                                    trial_pick=cfg.trial_pick, ftol=cfg.ftol))
         x, cost = res.x, res.cost
         self.flow_gate = None
         acc = cost if pool_score is None or not cfg.memory else cfg.memory * pool_score.to(cost) + cost

@@ -137,6 +137,10 @@ FLOW_SEEN = {"arm": True, "human": False}
 # click sets): (1,) 52.1 ± 5.1 mm, 4.88 px; (1, 0.5) 41.2 ± 2.9 mm, 2.45 px (the seed that loses its
 # arm, arm_s2, better from all three click sets: 109.7 / 70.5 / 111.8 → 54.2 / 69.7 / 39.9 mm).
 TRIAL_SCALES = {"arm": (1.0, 0.5), "human": (1.0,)}
+# the optimiser's relative decrease test (``OptimOptions.ftol``, ``--ftol``): a hypothesis whose
+# accepted step lowers its cost by less than ftol (1 + |f|) stops, and the frame's optimisation ends
+# when all have (1e-12: effectively never before ``iterations``)
+FTOL = {"arm": 1e-12, "human": 1e-12}
 # the metric of the eigenproblem whose most uncertain directions mht samples
 # (``MHTConfig.sample_metric``; ``track --sample-metric``; ``layout`` is the paper's) and the
 # separation of the kept hypotheses' 3D joints (``MHTConfig.min_joint_separation``, metres RMS;
@@ -186,7 +190,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    flow_proposal: int = 0, fb_relative: float | None = None, estimate: str = "frame",
                    sample_flow_from: str = "parent", flow_support: float = 0.0, flow_seen: bool | None = None,
                    trial_scales: tuple | None = None, trial_pick: str = "least", arm_root: str = "fixed",
-                   root_dynamics: float = 0.0,
+                   root_dynamics: float = 0.0, ftol: float | None = None,
                    pf_start: str = "best", pose_sigma: float | None = None, max_size: int = MAX_SIZE,
                    k_occ: float | None = None, upright_sigma: float | None = None,
                    track_upright_sigma: float | None = None,
@@ -273,6 +277,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--trial-pick", trial_pick in ("least", "first"), trial_pick),
               ("--arm-root", arm_root in ("fixed", "translate", "free"), arm_root),
               ("--root-dynamics", root_dynamics >= 0, root_dynamics),
+              ("--ftol", ftol is None or (math.isfinite(ftol) and ftol >= 0), ftol),
               ("--trial-scales", trial_scales is None or (len(trial_scales) >= 1 and all(
                   isinstance(t, (int, float)) and math.isfinite(t) and t > 0 for t in trial_scales)), trial_scales),
               ("--fb-relative", fb_relative is None or fb_relative >= 0, fb_relative),
@@ -356,6 +361,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     sample_flow_from=sample_flow_from, flow_support=flow_support,
                     trial_scales=tuple(float(t) for t in (TRIAL_SCALES[kind] if trial_scales is None else trial_scales)),
                     trial_pick=trial_pick, root_dynamics=root_dynamics,
+                    ftol=float(FTOL[kind] if ftol is None else ftol),
                     sample_metric=sample_metric or SAMPLE_METRIC_DEFAULTS[kind],
                     min_joint_separation=float(JOINT_SEPARATION_DEFAULTS[kind] if min_joint_separation is None
                                                else min_joint_separation))
@@ -395,6 +401,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "flow_proposal": flow_proposal, "fb_relative": fcfg.fb_relative, "estimate": estimate,
                         "sample_flow_from": sample_flow_from, "flow_support": flow_support,
                         "flow_seen": cost.flow_seen, "trial_scales": list(cfg.trial_scales), "trial_pick": cfg.trial_pick,
+                        "ftol": cfg.ftol,
                         "arm_root": arm_root if kind == "arm" else None, "root_dynamics": root_dynamics,
                         "sample_metric": cfg.sample_metric, "min_joint_separation": cfg.min_joint_separation,
                         "world_rotation": world_q.double().tolist(),
@@ -405,11 +412,12 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         out["settings"].update(samples=samples, css_scale=css_scale)
         out["settings"].pop("trial_scales")         # CSS runs its own optimiser settings
         out["settings"].pop("trial_pick")
+        out["settings"].pop("ftol")
     if particle:
         out["settings"].update(particles=pcfg.particles, layers=layers if method == "apf" else 1,
                                survival=survival, diffusion=diffusion, velocity=0.0, start=pf_start)
         for key in ("directions", "factor", "sample_metric", "min_joint_separation", "flow_support",
-                    "trial_scales", "trial_pick"):       # mht's (and single's) alone
+                    "trial_scales", "trial_pick", "ftol"):       # mht's (and single's) alone
             out["settings"].pop(key)
     out["evaluations_per_frame"] = []
     writer = None
