@@ -65,6 +65,16 @@ def test_cached_extrinsics_follow_changes_and_dtypes():
     p64 = p.double()
     assert cam.to_camera(p64).dtype == torch.float64 and cam.project_jacobian(p64).dtype == torch.float64
     assert torch.allclose(cam.to_camera(p64), p64 @ cam.R.double().T + cam.t.double())
+    with torch.inference_mode():                                        # a camera of inference tensors
+        made = Camera.default(64, 48, dtype=torch.float64).to(dtype=torch.float32)
+        uv, _ = made.project(p)
+        assert torch.equal(made.project_jacobian(p), fresh(made).project_jacobian(p))
+    assert torch.allclose(uv, fresh(made).project(p)[0])
+    R = cam.R.clone().requires_grad_(True)                              # derivatives through the pose
+    moving = Camera(cam.K, R, cam.t, cam.width, cam.height)
+    for _ in range(2):                                                  # no cached graph between passes
+        moving.project(p)[0].sum().backward()
+    assert R.grad is not None and torch.isfinite(R.grad).all()
 
 
 def test_look_at_centres_target_and_keeps_rows_vertical():

@@ -23,6 +23,12 @@ def in_rect(uv: torch.Tensor, width: float, height: float) -> torch.Tensor:
     return (uv[..., 0] >= -0.5) & (uv[..., 0] <= width - 0.5) & (uv[..., 1] >= -0.5) & (uv[..., 1] <= height - 0.5)
 
 
+def _version(t: torch.Tensor):
+    """t's in-place version counter, or None for an inference tensor (which keeps none: a camera
+    made under ``torch.inference_mode`` is then cached by its tensors' identity alone)."""
+    return None if t.is_inference() else t._version
+
+
 class Camera:
     """Pinhole camera.
 
@@ -128,8 +134,11 @@ class Camera:
         """Rᵀ, t and R in ``like``'s dtype and device, made once (and again only if R or t is
         replaced or changed in place, or asked for in another dtype or device): a conversion
         costs an operation even when there is nothing to convert."""
+        if self.R.requires_grad or self.t.requires_grad:                 # derivatives through the pose: no cache
+            R = self.R.to(like)
+            return R.T, self.t.to(like), R
         c = self.__dict__.get("_xcache")
-        key = (self.R._version, self.t._version, like.dtype, like.device)
+        key = (_version(self.R), _version(self.t), like.dtype, like.device)
         if c is None or c[0] is not self.R or c[1] is not self.t or c[2] != key:
             R = self.R.to(like)
             c = (self.R, self.t, key, (R.T, self.t.to(like), R))
@@ -163,9 +172,9 @@ class Camera:
         """(f_x, skew, c_x, f_y, c_y) of K as Python numbers, read from K once (and again only if K
         is replaced or changed in place): scalar factors cost one operation each, K[i, j] three."""
         c = self.__dict__.get("_kcache")
-        if c is None or c[0] is not self.K or c[1] != self.K._version:
+        if c is None or c[0] is not self.K or c[1] != _version(self.K):
             k = self.K.detach().double().cpu()
-            c = (self.K, self.K._version, (float(k[0, 0]), float(k[0, 1]), float(k[0, 2]), float(k[1, 1]), float(k[1, 2])))
+            c = (self.K, _version(self.K), (float(k[0, 0]), float(k[0, 1]), float(k[0, 2]), float(k[1, 1]), float(k[1, 2])))
             self.__dict__["_kcache"] = c
         return c[2]
 

@@ -21,8 +21,8 @@ class Rho(NamedTuple):
     when not asked for)."""
 
     rho: torch.Tensor
-    d1: torch.Tensor
-    d2: torch.Tensor
+    d1: torch.Tensor | None
+    d2: torch.Tensor | None
 
 
 def lorentzian(s: torch.Tensor, sigma: float | torch.Tensor = 1.0, nu: float | torch.Tensor = 1.0,
