@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Time this checkout's hot paths against another checkout's, interleaved in one process; prints JSON.
 
-    python scripts/paired_bench.py --base DIR [--repeats 40] [--threads 1] [--only arm,body,pool]
+    python scripts/paired_bench.py --base DIR [--repeats 40] [--threads 1] [--only arm,body,pool,optim]
 
 On a shared machine whose speed swings by a factor of two within minutes, two benchmark runs a
 minute apart rank nothing. Here both versions run in the same process, call by call in
@@ -16,6 +16,8 @@ Measured, each on the same inputs for both versions (in inference mode, as the t
         3 hypotheses × 2 trial steps) and one edge-only cost of 9 samples
   body  the body experiment's frame 2: one linearisation of 7 hypotheses and one edge-only cost
   pool  the benchmark's rendered frame (bench.py): one full cost of B = 1000 hypotheses
+  optim the same frame: one optimisation of B = 7 hypotheses, exactly 10 iterations (bench.py's
+        optimiser benchmark)
 """
 from __future__ import annotations
 
@@ -95,6 +97,26 @@ def _pool_calls(pkg, B=1000):
     return {f"cost_B{B}": lambda: obj(X)}
 
 
+def _optim_calls(pkg):
+    from bench import _rendered_pair
+    image = importlib.import_module(pkg.__name__ + ".image")
+    cost = importlib.import_module(pkg.__name__ + ".cost")
+    optim = importlib.import_module(pkg.__name__ + ".optim")
+    cam0, prev, img, xp, x = _rendered_pair()
+    cam = pkg.Camera(cam0.K, cam0.R, cam0.t, cam0.width, cam0.height)
+    m = pkg.BodyModel("human")
+    L = m.layout
+    obj = cost.Objective(m, cam, image.compute_features(img, prev, image.FeatureConfig()), x_prev=xp[None])
+    g = torch.Generator().manual_seed(0)
+    X = x.expand(7, -1).clone()
+    X[:, L.mask("joint")] += 0.05 * torch.randn(7, int(L.mask("joint").sum()), generator=g)
+    X = L.clamp(X)
+    lo, hi, W = (t.float() for t in (L.lower, L.upper, L.metric()))
+    opts = optim.OptimOptions(max_iter=10, gtol=0, xtol=0, ftol=0)
+    free = L.mask("x_a")                           # made here, outside the timed inference mode
+    return {"optimise_B7_10_iterations": lambda: optim.minimize(optim.BodyProblem(obj), X, lo, hi, W, free, opts)}
+
+
 def _paired(calls: dict, repeats: int) -> dict:
     """Median ms of each version and the median of the per-call ratios new / base."""
     out = {}
@@ -121,12 +143,12 @@ def main():
     ap.add_argument("--base", required=True, type=Path, help="root of the other torchtrack checkout")
     ap.add_argument("--repeats", type=int, default=40)
     ap.add_argument("--threads", type=int, default=1, help="torch threads (the trackers' small pools run on 1)")
-    ap.add_argument("--only", default="arm,body,pool")
+    ap.add_argument("--only", default="arm,body,pool,optim")
     args = ap.parse_args()
     parts = [p for p in args.only.split(",") if p]
-    bad = [p for p in parts if p not in ("arm", "body", "pool")]
+    bad = [p for p in parts if p not in ("arm", "body", "pool", "optim")]
     if bad:
-        sys.exit(f"paired_bench.py: --only: unknown part {bad[0]!r} (known: arm, body, pool)")
+        sys.exit(f"paired_bench.py: --only: unknown part {bad[0]!r} (known: arm, body, pool, optim)")
     if args.repeats < 1:
         sys.exit(f"paired_bench.py: --repeats must be at least 1, got {args.repeats}")
     torch.set_num_threads(args.threads)
@@ -136,9 +158,10 @@ def main():
         base = _import_base(args.base, d)
         pkgs = {"new": torchtrack, "base": base}
         for part in parts:
-            if part == "pool":
-                calls = {v: _pool_calls(p) for v, p in pkgs.items()}
-                out.update(_paired(calls, max(3, args.repeats // 8)))
+            if part in ("pool", "optim"):
+                make = _pool_calls if part == "pool" else _optim_calls
+                calls = {v: make(p) for v, p in pkgs.items()}
+                out.update(_paired(calls, max(3, args.repeats // (8 if part == "pool" else 4))))
                 continue
             inputs = _tracked_inputs(part, d)
             preset = "ultrafast" if part == "arm" else "medium"

@@ -143,6 +143,32 @@ def test_finite_rows_catches_any_nan_or_infinity():
     assert _finite_rows(f, g, H).tolist() == [True, False, False, False, False]
 
 
+def test_body_problem_under_inference_mode_with_masks_made_there():
+    """A caller may build everything under ``torch.inference_mode()``: the free-column mask and
+    the camera are then inference tensors, which keep no version counter; the caches keyed on
+    them (``BodyProblem``'s free index, the model's column plan, the camera's K, R, t) take them."""
+    from torchtrack import BodyModel, Camera
+    from torchtrack.cost import Objective
+    from torchtrack.data.synth import Renderer
+    from torchtrack.image import compute_features
+    from torchtrack.optim import BodyProblem
+    cam = Camera.default(160, 120)
+    r = Renderer("arm", cam, seed=0)
+    m = r.model
+    x = m.layout.vector({"root_tz": 2.5})
+    img = r.render(x).image
+    with torch.inference_mode():
+        m2 = BodyModel("arm")
+        cam2 = Camera.default(160, 120, dtype=torch.float64).to(dtype=torch.float32)
+        L = m2.layout
+        free = L.mask("x_a")
+        obj = Objective(m2, cam2, compute_features(img, None))
+        x0 = x.expand(2, -1).clone()
+        res = minimize(BodyProblem(obj), x0, L.lower.float(), L.upper.float(), L.metric().float(), free,
+                       OptimOptions(max_iter=3))
+        assert torch.isfinite(res.cost).all() and res.H.shape == (2, int(free.sum()), int(free.sum()))
+
+
 def test_degenerate_problems_stay_finite():
     x0 = torch.randn(3, 4, dtype=f64)
     lim = torch.full((4,), 2.0, dtype=f64)

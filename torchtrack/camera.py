@@ -16,17 +16,12 @@ from pathlib import Path
 import torch
 
 from .errors import InputError, read_json
+from .versions import version
 
 
 def in_rect(uv: torch.Tensor, width: float, height: float) -> torch.Tensor:
     """(..., 2) pixels → (...,) bool, inside a width × height image (pixel centres at integers)."""
     return (uv[..., 0] >= -0.5) & (uv[..., 0] <= width - 0.5) & (uv[..., 1] >= -0.5) & (uv[..., 1] <= height - 0.5)
-
-
-def _version(t: torch.Tensor):
-    """t's in-place version counter, or None for an inference tensor (which keeps none: a camera
-    made under ``torch.inference_mode`` is then cached by its tensors' identity alone)."""
-    return None if t.is_inference() else t._version
 
 
 class Camera:
@@ -138,7 +133,7 @@ class Camera:
             R = self.R.to(like)
             return R.T, self.t.to(like), R
         c = self.__dict__.get("_xcache")
-        key = (_version(self.R), _version(self.t), like.dtype, like.device)
+        key = (version(self.R), version(self.t), like.dtype, like.device)
         if c is None or c[0] is not self.R or c[1] is not self.t or c[2] != key:
             R = self.R.to(like)
             c = (self.R, self.t, key, (R.T, self.t.to(like), R))
@@ -172,9 +167,9 @@ class Camera:
         """(f_x, skew, c_x, f_y, c_y) of K as Python numbers, read from K once (and again only if K
         is replaced or changed in place): scalar factors cost one operation each, K[i, j] three."""
         c = self.__dict__.get("_kcache")
-        if c is None or c[0] is not self.K or c[1] != _version(self.K):
+        if c is None or c[0] is not self.K or c[1] != version(self.K):
             k = self.K.detach().double().cpu()
-            c = (self.K, _version(self.K), (float(k[0, 0]), float(k[0, 1]), float(k[0, 2]), float(k[1, 1]), float(k[1, 2])))
+            c = (self.K, version(self.K), (float(k[0, 0]), float(k[0, 1]), float(k[0, 2]), float(k[1, 1]), float(k[1, 2])))
             self.__dict__["_kcache"] = c
         return c[2]
 

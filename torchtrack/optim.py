@@ -40,6 +40,7 @@ import torch
 
 from .cost.robust import robust as robust_fn
 from .model.body import RigidRows
+from .versions import version
 
 STATUS = {0: "running", 1: "gtol", 2: "xtol", 3: "ftol", 4: "max_iter", 5: "lambda_max", 6: "nonfinite"}
 RUNNING, GTOL, XTOL, FTOL, MAX_ITER, LAMBDA_MAX, NONFINITE = range(7)
@@ -364,8 +365,8 @@ class BodyProblem:
 
     def _free_index(self, free: torch.Tensor, device) -> torch.Tensor:
         c = self._fidx
-        if c is None or c[0] is not free or c[1] != free._version:
-            c = self._fidx = (free, free._version, torch.nonzero(free.to(device)).squeeze(1))
+        if c is None or c[0] is not free or c[1] != version(free):
+            c = self._fidx = (free, version(free), torch.nonzero(free.to(device)).squeeze(1))
         return c[2]
 
     def cost(self, x):

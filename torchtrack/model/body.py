@@ -26,6 +26,7 @@ import torch
 
 from ..errors import InputError
 from ..fused import fused
+from ..versions import version
 from .kinematics import ParameterLayout, build_layout, load_shape_file, resolve_model
 from .superquadric import SHAPE_PARAMS, grid_faces, omega_grid, shape_jacobian, surface
 
@@ -653,7 +654,7 @@ class BodyModel:
         count, the kinematic columns among them (device index or None) and their places, whether
         those are J's first columns in order, and the shape and bone-length columns' places."""
         last = self._plan_last                         # the same mask tensor as last time: no copy to the CPU
-        if last is not None and last[0] is cols and (cols is None or last[1] == cols._version):
+        if last is not None and last[0] is cols and (cols is None or last[1] == version(cols)):
             return last[2]
         mask = cols
         cols = torch.ones(self.dim, dtype=torch.bool) if cols is None else cols.cpu()
@@ -674,7 +675,7 @@ class BodyModel:
                           "kin_identity": len(kpos) == len(colidx) and bool((kpos == torch.arange(len(kpos))).all()),
                           "shape_pos": shape_pos, "bone_pos": bone_pos,
                           "any_shape": bool((shape_pos >= 0).any() or (bone_pos >= 0).any())}
-        self._plan_last = (mask, None if mask is None else mask._version, cache[key])
+        self._plan_last = (mask, None if mask is None else version(mask), cache[key])
         return cache[key]
 
     def image_jacobian_rows(self, x: torch.Tensor, st: BodyState, camera, batch: torch.Tensor, node: torch.Tensor,
