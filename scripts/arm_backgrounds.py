@@ -9,11 +9,11 @@ and the means (session 15's check of ``run.FLOW_SIGMA_DEFAULTS`` on backgrounds 
 default with the setting it replaced (session 19: the optimiser's trial steps).
 """
 import argparse
-import ast
 import json
 from pathlib import Path
 
 import numpy as np
+from kwargs_cli import parse_kw
 
 from torchtrack.data.experiments import make_sequence
 from torchtrack.data.sequence import load_gt
@@ -33,13 +33,7 @@ def main():
     ap.add_argument("--seeds", default="0,1")
     ap.add_argument("--set-kw", action="append", default=[], metavar="KEY=VALUE")
     args = ap.parse_args()
-    kw = {}
-    for item in args.set_kw:
-        k, _, v = item.partition("=")
-        try:
-            kw[k] = ast.literal_eval(v)
-        except (ValueError, SyntaxError):
-            raise SystemExit(f"arm_backgrounds: --set-kw {item!r} is not KEY=<python literal>") from None
+    kw = parse_kw(args.set_kw, "arm_backgrounds", "--set-kw")
     sigmas = [float(v) for v in args.sigmas.split(",")]
     seeds = [int(v) for v in args.seeds.split(",")]
     rows = []

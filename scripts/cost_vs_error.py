@@ -12,23 +12,13 @@ of the search.) Prints one JSON object.
 must hold gt.json.
 """
 import argparse
-import ast
 import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
-
-def _kw(items):
-    out = {}
-    for it in items:
-        k, _, v = it.partition("=")
-        try:
-            out[k] = ast.literal_eval(v)
-        except (ValueError, SyntaxError):
-            sys.exit(f"cost_vs_error: {it!r} is not KEY=<python literal>")
-    return out
+from kwargs_cli import parse_kw
 
 
 def main():
@@ -45,7 +35,7 @@ def main():
     from torchtrack.track.run import track_sequence
     gt = load_gt(args.seq / "gt.json")
     runs = {}
-    for name, kw in (("a", _kw(args.a)), ("b", _kw(args.b))):
+    for name, kw in (("a", parse_kw(args.a, "cost_vs_error", "--a")), ("b", parse_kw(args.b, "cost_vs_error", "--b"))):
         r = track_sequence(args.seq, model=args.model, progress=False, **kw)
         e = evaluate(r, gt)
         runs[name] = {"settings": kw, "mpjpe_mm": e["mpjpe_mm"], "error_2d_px": e["error_2d_px"],

@@ -82,7 +82,9 @@ def _calls(pkg, model_name, camera_json, prev, img, pool, flow_preset):
             "edge_cost": lambda: obj.edge_cost(samples)}
 
 
-def _pool_calls(pkg, B=1000):
+def _bench_frame(pkg, B: int):
+    """Package ``pkg``'s human model, an objective on bench.py's rendered frame and B hypotheses
+    around its pose (the joints moved by 0.05 rad noise, as bench.py's)."""
     from bench import _rendered_pair
     image = importlib.import_module(pkg.__name__ + ".image")
     cost = importlib.import_module(pkg.__name__ + ".cost")
@@ -91,26 +93,21 @@ def _pool_calls(pkg, B=1000):
     m = pkg.BodyModel("human")
     obj = cost.Objective(m, cam, image.compute_features(img, prev, image.FeatureConfig()), x_prev=xp[None])
     g = torch.Generator().manual_seed(0)
+    joint = m.layout.mask("joint")
     X = x.expand(B, -1).clone()
-    X[:, m.layout.mask("joint")] += 0.05 * torch.randn(B, int(m.layout.mask("joint").sum()), generator=g)
-    X = m.layout.clamp(X)
+    X[:, joint] += 0.05 * torch.randn(B, int(joint.sum()), generator=g)
+    return m, obj, m.layout.clamp(X)
+
+
+def _pool_calls(pkg, B=1000):
+    _, obj, X = _bench_frame(pkg, B)
     return {f"cost_B{B}": lambda: obj(X)}
 
 
 def _optim_calls(pkg):
-    from bench import _rendered_pair
-    image = importlib.import_module(pkg.__name__ + ".image")
-    cost = importlib.import_module(pkg.__name__ + ".cost")
     optim = importlib.import_module(pkg.__name__ + ".optim")
-    cam0, prev, img, xp, x = _rendered_pair()
-    cam = pkg.Camera(cam0.K, cam0.R, cam0.t, cam0.width, cam0.height)
-    m = pkg.BodyModel("human")
+    m, obj, X = _bench_frame(pkg, 7)
     L = m.layout
-    obj = cost.Objective(m, cam, image.compute_features(img, prev, image.FeatureConfig()), x_prev=xp[None])
-    g = torch.Generator().manual_seed(0)
-    X = x.expand(7, -1).clone()
-    X[:, L.mask("joint")] += 0.05 * torch.randn(7, int(L.mask("joint").sum()), generator=g)
-    X = L.clamp(X)
     lo, hi, W = (t.float() for t in (L.lower, L.upper, L.metric()))
     opts = optim.OptimOptions(max_iter=10, gtol=0, xtol=0, ftol=0)
     free = L.mask("x_a")                           # made here, outside the timed inference mode

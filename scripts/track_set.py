@@ -26,7 +26,6 @@ tracker's own body), ``foreign_arms`` (the arm that moves more of each of those 
 tracked with ``--model arm``), ``all`` (the first three).
 """
 import argparse
-import ast
 import json
 import os
 import subprocess
@@ -35,6 +34,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from kwargs_cli import parse_kw
 
 MOCAP = Path(os.environ.get("MOCAP", Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"))
 SYNTH = {   # name: (clip under MOCAP, azimuth, extra synth options)
@@ -169,14 +169,7 @@ def main():
     from torchtrack.data.sequence import load_gt
     from torchtrack.eval.metrics import evaluate
     from torchtrack.track.run import track_sequence
-    kw, cost_kw = {}, {}
-    for opt, items, into in (("--set-kw", args.set_kw, kw), ("--cost-kw", args.cost_kw, cost_kw)):
-        for item in items:
-            key, _, value = item.partition("=")
-            try:
-                into[key] = ast.literal_eval(value)
-            except (ValueError, SyntaxError):
-                sys.exit(f"track_set: {opt} {item!r}: the value is not a Python literal")
+    kw, cost_kw = parse_kw(args.set_kw, "track_set", "--set-kw"), parse_kw(args.cost_kw, "track_set", "--cost-kw")
     if cost_kw:
         from torchtrack.cost import CostConfig
         from torchtrack.track.run import tracking_cost

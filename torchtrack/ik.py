@@ -214,7 +214,7 @@ def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prio
     w = wv[bad].repeat(restarts, 1, 1)
     x0 = res.x[bad].repeat(restarts, 1)                                    # restart-major
     rot = torch.tensor([p in ROOT_ROTATION for p in L.names])
-    tr = torch.tensor([p in ("root_tx", "root_ty", "root_tz") for p in L.names])
+    tr = L.root_translation()
     fm = free_mask(model, free)
     jm = ((L.mask("joint") | rot) & fm).to(x0) + TRANSLATION_HOP * (tr & fm).to(x0)
     # half the restarts near the fit, half further away

@@ -377,7 +377,7 @@ class BodyProblem:
         long: the hypothesis of the objective's pool that each row of x belongs to (its previous
         pose for the flow term, its prior mean), when x is not that pool itself (several trial
         steps per hypothesis, ``OptimOptions.trial_scales``)."""
-        obj, cfg = self.obj, self.obj.cfg
+        obj = self.obj
         res = obj.evaluate(x, edge_only=self.edge_only, linearize=True, cols=free, flow_only=self.flow_only, rows=rows)
         B, F, N = x.shape[0], int(free.sum()), res.n_nodes
         g = x.new_zeros(B, F)
@@ -385,8 +385,7 @@ class BodyProblem:
         E = res.edge
         if E.rows is not None and E.rows.shape[0]:
             a = E.assoc
-            R = E.robust if E.robust is not None and E.robust.d1 is not None else obj.rho(
-                E.residual ** 2, cfg.sigma_edge, cfg.nu)
+            R = E.robust                                            # ρ, ρ', ρ'' at e² (linearised)
             e = E.residual
             gk = a.per_node(E.coeff * R.d1 * e)                     # Σ_a π ρ' e, per rim point
             hk = a.per_node(E.coeff * (R.d1 + 2 * R.d2 * e * e).clamp_min(0))
@@ -400,8 +399,7 @@ class BodyProblem:
         Fl = res.flow
         if Fl is not None and Fl.rows is not None and Fl.batch.numel():
             r = Fl.residual
-            s = (r * r).sum(-1)
-            R = Fl.robust if Fl.robust is not None and Fl.robust.d1 is not None else obj.rho_f(s, cfg.sigma_flow, cfg.nu)
+            R = Fl.robust                                           # ρ_f, ρ_f', ρ_f'' at |r|² (linearised)
             # κ [ρ' JᵀJ + 2 ρ''₊ (Jᵀr)(Jᵀr)ᵀ]: three rows per node (the two of J, and Jᵀr), the
             # gradient κ ρ' Jᵀr on the third
             w1, w3 = Fl.coeff * R.d1, 2 * Fl.coeff * R.d2.clamp_min(0)

@@ -143,6 +143,12 @@ class ParameterLayout:
             cache[key] = torch.tensor([g in key or k in key for g, k in zip(self.groups, self.kinds)])
         return cache[key].clone()
 
+    ROOT_TRANSLATION = ("root_tx", "root_ty", "root_tz")
+
+    def root_translation(self) -> torch.Tensor:
+        """(D,) bool mask of the root's translation columns (``ROOT_TRANSLATION``)."""
+        return torch.tensor([n in self.ROOT_TRANSLATION for n in self.names])
+
     def metric(self, dtype=torch.float64, device=None) -> torch.Tensor:
         """(D,) diagonal of W = diag(1/scale²)."""
         return (1.0 / self.scale**2).to(dtype=dtype, device=device)

@@ -231,7 +231,7 @@ class MultipleHypothesisTracker:
         self.metric = L.metric(**kw)
         self.wf = self.metric[self.free.to(model.device)]
         self.flow_gate = None        # (k, P) with ``flow_support``: the next pool's per-part flow weights
-        self.root_t = torch.tensor([n in ("root_tx", "root_ty", "root_tz") for n in L.names], device=model.device)
+        self.root_t = L.root_translation().to(model.device)
 
     def step(self, pool: torch.Tensor, features, prev_pool: torch.Tensor | None = None,
              pool_score: torch.Tensor | None = None) -> FrameResult:

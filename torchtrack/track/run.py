@@ -376,7 +376,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     # shoulder's position (a torso that moves), ``free`` the whole root; the body tracks all of x_a
     free = m.layout.mask("x_a") if kind != "arm" else {
         "fixed": m.layout.mask("joint"),
-        "translate": m.layout.mask("joint") | torch.tensor([n in ("root_tx", "root_ty", "root_tz") for n in m.layout.names]),
+        "translate": m.layout.mask("joint") | m.layout.root_translation(),
         "free": m.layout.mask("x_a")}[arm_root]
     if method == "css":
         tracker = CovarianceScaledTracker(m, cam, CSSConfig(hypotheses=cfg.hypotheses, samples=samples, scale=css_scale,
