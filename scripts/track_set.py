@@ -238,10 +238,11 @@ def main():
                                               for k in ("mpjpe_mm", "error_2d_px", "frames_under_5px")}
             if args.jitter:      # the set mean of each jittered run, and over all runs with the first
                 runs = [[rows[n]] + rows[n]["jitter"] for n in names]
-                per = [{k: round(float(np.mean([r[i][k] for r in runs])), 3) for k in ("mpjpe_mm", "error_2d_px")}
+                per = [{k: round(float(np.mean([r[i][k] for r in runs])), 3)
+                        for k in ("mpjpe_mm", "error_2d_px", "frames_under_5px")}
                        for i in range(args.jitter + 1)]
                 summary[f"jitter_{kind}"] = {"runs": per, **{f"{k}_{f}": round(float(fn([q[k] for q in per])), 3)
-                                                             for k in ("mpjpe_mm", "error_2d_px")
+                                                             for k in ("mpjpe_mm", "error_2d_px", "frames_under_5px")
                                                              for f, fn in (("mean", np.mean), ("std", np.std))}}
     print(json.dumps(summary))
 

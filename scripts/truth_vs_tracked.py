@@ -9,7 +9,9 @@ For each frame t: the truth in the tracker's shape (its proportions and volumes,
 (6 iterations, its previous pose the truth's at t − 1), and a *hybrid*: the tracked pose with the
 columns of ``--joints`` (their DOF, e.g. both arms) taken from that optimised truth, optimised
 again with the tracked previous pose (what the tracker would have to reach from where it was), and
-the tracked pose optimised the same way.
+the tracked pose optimised the same way; and the optimised truth itself, scored with its own
+previous pose (``truth``: the cost's minimum near the truth, had the tracker followed it; its edge
+term against the tracked pose's says whether the image prefers it).
 Prints the cost and its terms (``Objective.evaluate``), and the 2D error of the ``--joints``
 (px), of the tracked pose and of the hybrid, all under the tracker's own cost
 (``run.tracking_cost``, with ``--cost-kw`` overrides) and flow (``run.FLOW_DEFAULTS``). A hybrid
@@ -71,16 +73,21 @@ def main() -> None:
         opt = lambda x0, xp: minimize(BodyProblem(Objective(m, cam, feats, cost, x_prev=xp[None])), x0[None],  # noqa: E731
                                       lo, hi, W, free, OptimOptions(max_iter=6)).x[0]
         hybrid = X[f].clone()
-        hybrid[cols] = opt(truth[f], truth[f - 1])[cols]
+        t_opt = opt(truth[f], truth[f - 1])
+        hybrid[cols] = t_opt[cols]
         obj = Objective(m, cam, feats, cost, x_prev=X[f - 1][None])
-        for label, x in (("tracked", opt(X[f], X[f - 1])), ("hybrid", opt(hybrid, X[f - 1]))):
-            ev = obj.evaluate(x[None])
+        truth_obj = Objective(m, cam, feats, cost, x_prev=truth[f - 1][None])
+        for label, x, o in (("tracked", opt(X[f], X[f - 1]), obj), ("hybrid", opt(hybrid, X[f - 1]), obj),
+                            ("truth", t_opt, truth_obj)):
+            ev = o.evaluate(x[None])
             uv, _ = cam.project(m.joints(x[None]))
             e = np.linalg.norm(uv[0].double().numpy()[[m.joint_names.index(n) for n in watch]]
                                - G2[f][[gt["joints"].index(n) for n in watch]], axis=-1)
+            e_all = np.linalg.norm(uv[0].double().numpy()[[m.joint_names.index(n) for n in names]]
+                                   - G2[f][[gt["joints"].index(n) for n in names]], axis=-1).mean()
             print(f"frame {f:3d} {label:8s} cost {float(ev.cost[0]):.4f}",
                   " ".join(f"{k} {float(v[0]):.4f}" for k, v in ev.terms.items()),
-                  "| 2D px", " ".join(f"{n} {v:.1f}" for n, v in zip(watch, e)), flush=True)
+                  f"| 2D px all {e_all:.1f}", " ".join(f"{n} {v:.1f}" for n, v in zip(watch, e)), flush=True)
 
 
 if __name__ == "__main__":
