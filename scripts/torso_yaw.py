@@ -4,11 +4,11 @@ tracked against the truth, frame by frame; prints one JSON object.
 
     python scripts/torso_yaw.py RESULT.json SEQ/gt.json [--every 3]
 
-Yaw is the angle of the left-minus-right joint line in the camera's x–z plane (degrees; both
-results are in camera coordinates). ``lag`` is tracked minus truth: a shoulder lag that grows
-while the hip lag stays small is a torso that does not turn with the pelvis (session 21: the body
-experiment's draw lags by 12.5° on average and up to 19.7° at its shoulders, 5.5° at its hips). Also prints the projected
-shoulder span (px) tracked and true, the image evidence of that turn.
+Yaw is the angle of the left-minus-right joint line in the camera's x–z plane (degrees; both results
+are in camera coordinates). ``lag`` is tracked minus truth: a shoulder lag that grows while the hip
+lag stays small is a torso that does not turn with the pelvis (session 21: the body experiment's
+draw lags by 12.5° on average and up to 19.7° at its shoulders, 5.5° at its hips). Also prints the
+projected shoulder span (px) tracked and true, the image evidence of that turn.
 """
 import argparse
 import json
