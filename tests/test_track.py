@@ -841,3 +841,36 @@ def test_dynamics_precision_root_sigma():
     r = dynamics_precision(metric, free, 0.0, 10, root, 0.5)
     assert torch.allclose(r, torch.tensor([160.0, 160.0, 0.0, 0.0, 0.0]))
     assert dynamics_precision(metric, free, 0.0, 10) is None and dynamics_precision(metric, free, 0.0, 10, root, 0.0) is None
+
+
+def test_torso_yaw_script_measures_a_known_turn(tmp_path):
+    """scripts/torso_yaw.py on hand-made joints: the truth's shoulders and hips turned by 30° about
+    the vertical, the tracked shoulders by 10° only: a shoulder lag of 20°, a hip lag of 0, a wider
+    tracked shoulder span; and a missing file exits non-zero with one line."""
+    names = ["l_shoulder", "r_shoulder", "l_hip", "r_hip"]
+    base = np.array([[0.2, -0.4, 0.0], [-0.2, -0.4, 0.0], [0.1, 0.4, 0.0], [-0.1, 0.4, 0.0]])
+
+    def turned(deg):                                   # about the camera's y axis, around the body at z = 4
+        a = math.radians(deg)
+        R = np.array([[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]])
+        return base @ R.T + [0.0, 0.0, 4.0]
+    truth = np.concatenate([turned(30.0)[:2], turned(30.0)[2:]])
+    tracked = np.concatenate([turned(10.0)[:2], turned(30.0)[2:]])
+    proj = lambda j: (500 * j[:, :2] / j[:, 2:] + 320).tolist()       # noqa: E731
+    (tmp_path / "r.json").write_text(json.dumps({"joints": names, "joints3d": [tracked.tolist()],
+                                                 "joints2d": [proj(tracked)]}))
+    (tmp_path / "gt.json").write_text(json.dumps({"joints": names, "joints3d": [truth.tolist()],
+                                                  "joints2d": [proj(truth)]}))
+    script = str(Path(__file__).resolve().parents[1] / "scripts" / "torso_yaw.py")
+    r = subprocess.run([sys.executable, script, str(tmp_path / "r.json"), str(tmp_path / "gt.json")],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    row = out["frames"][0]
+    assert abs(row["shoulder_yaw"][1] - row["shoulder_yaw"][0]) == pytest.approx(20.0, abs=0.2)
+    assert abs(row["shoulder_lag"]) == pytest.approx(20.0, abs=0.2) and abs(row["hip_lag"]) < 0.1
+    assert out["max_abs_shoulder_lag"] == pytest.approx(20.0, abs=0.2)
+    assert row["shoulder_span_px"][0] > row["shoulder_span_px"][1]      # less turned: wider in the image
+    r = subprocess.run([sys.executable, script, str(tmp_path / "none.json"), str(tmp_path / "gt.json")],
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and "none.json" in r.stderr and "Traceback" not in r.stderr
