@@ -874,3 +874,66 @@ def test_torso_yaw_script_measures_a_known_turn(tmp_path):
     r = subprocess.run([sys.executable, script, str(tmp_path / "none.json"), str(tmp_path / "gt.json")],
                        capture_output=True, text=True)
     assert r.returncode != 0 and "none.json" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_aspect_prior_derivatives_and_what_it_fixes():
+    """``initialize.aspect_problem``: zero residuals at the model's default shape; the analytic
+    Jacobian against central differences; and minimised over the a2 columns alone from a body whose
+    widths a1 were scaled, each part's a2 follows its a1 to the default aspect (what stage 2 does
+    with a depth the first view cannot see)."""
+    from torchtrack.optim import OptimOptions, minimize
+    from torchtrack.track.initialize import SumProblem, aspect_problem
+    m = BodyModel("human", dtype=torch.float64)
+    L = m.layout
+    assert aspect_problem(m, 0.0) is None
+    prob = aspect_problem(m, 0.1)
+    x0 = L.default.to(torch.float64)[None].clone()
+    r, J = prob.jacobian(x0)
+    assert r.shape == (1, len([p for p in m.part_names if f"{p}.a1" in L.names])) and r.abs().max() < 1e-12
+    a1 = torch.tensor([n.endswith(".a1") for n in L.names])
+    a2 = torch.tensor([n.endswith(".a2") for n in L.names])
+    g = torch.Generator().manual_seed(3)
+    x = x0.clone()
+    x[:, a1] *= 1.0 + 0.3 * torch.rand(int(a1.sum()), generator=g, dtype=torch.float64)
+    r, J = prob.jacobian(x)
+    for c in torch.nonzero(a1 | a2).squeeze(1)[::5].tolist():
+        h = 1e-6
+        xp, xm = x.clone(), x.clone()
+        xp[0, c] += h
+        xm[0, c] -= h
+        fd = (prob.residual(xp) - prob.residual(xm)) / (2 * h)
+        assert torch.allclose(J[0, :, c], fd[0], atol=1e-6)
+    assert float(SumProblem(prob, prob).cost(x)[0]) == pytest.approx(2 * float(prob.cost(x)[0]))
+    lo, hi, W = L.lower.to(torch.float64), L.upper.to(torch.float64), L.metric(dtype=torch.float64)
+    fit = minimize(prob, x, lo, hi, W, a2, OptimOptions(max_iter=20)).x
+    ratio0 = x0[0, a2] / x0[0, a1]
+    assert torch.allclose(fit[0, a2] / fit[0, a1], ratio0, rtol=1e-6)
+    assert torch.equal(fit[0, a1], x[0, a1])                      # the held widths did not move
+
+
+def test_track_cli_aspect_sigma(body_seq, tmp_path, capsys):
+    """``track --aspect-sigma σ`` reaches the initialisation: recorded in the settings, and the first
+    frame's parts keep nearer the default aspect a2 / a1 than without it (the default, 0); a negative
+    or NaN value is one clear error, exit 2, no result."""
+    from torchtrack.cli import main
+    L = BodyModel("human").layout
+    parts = [p for p in BodyModel("human").part_names if f"{p}.a1" in L.names]
+    i1 = [L.names.index(f"{p}.a1") for p in parts]
+    i2 = [L.names.index(f"{p}.a2") for p in parts]
+    ref = np.log(L.default.numpy()[i2] / L.default.numpy()[i1])
+    spread = {}
+    for label, extra in (("off", []), ("on", ["--aspect-sigma", "0.02"])):
+        out = tmp_path / f"{label}.json"
+        assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--frames", "0:1"] + extra) == 0
+        r = json.loads(out.read_text())
+        assert r["settings"]["aspect_sigma"] == (0.02 if extra else 0.0)
+        x = np.asarray(r["parameters"]["values"][0])
+        spread[label] = float(np.abs(np.log(x[i2] / x[i1]) - ref).max())
+    assert spread["on"] < 0.5 * spread["off"], spread
+    bad = tmp_path / "bad.json"
+    for value in ("-1", "nan"):
+        capsys.readouterr()
+        assert main(["track", str(body_seq), "--out", str(bad), "--quiet", "--frames", "0:1", "--aspect-sigma", value]) == 2
+        err = capsys.readouterr().err
+        assert "--aspect-sigma" in err and "Traceback" not in err
+        assert not bad.exists()

@@ -236,7 +236,7 @@ def cmd_track(args) -> int:
                          diffusion=args.diffusion, samples=args.samples, css_scale=args.css_scale,
                          flow_preset=args.flow_preset, flow_refinement=args.flow_refinement, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps, pose_sigma=args.pose_sigma, k_occ=args.k_occ, sigma_flow=args.sigma_flow, upright_sigma=args.upright_sigma, track_upright_sigma=args.track_upright_sigma, colour_edges=args.colour_edges,
                          proportions=_proportions(args.proportions), proportions_source=args.proportions,
-                         pf_start=args.pf_start, max_size=args.max_size, size_prior=args.size_prior,
+                         pf_start=args.pf_start, max_size=args.max_size, size_prior=args.size_prior, aspect_sigma=args.aspect_sigma,
                          sample_metric=args.sample_metric, min_joint_separation=args.min_joint_separation,
                          estimate=args.estimate, flow_proposal=args.flow_proposal, fb_relative=args.fb_relative,
                          flow_support=args.flow_support, flow_seen=args.flow_seen, trial_scales=args.trial_scales,
@@ -501,6 +501,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the size of the body the initialisation's proportion prior pulls to, a fraction of the "
                         "model's defaults (a monocular view cannot tell a body's size; default 0.9 for a body, "
                         "the median of the motion-capture skeletons, 1 for an arm; 0.55-1.45)")
+    p.add_argument("--aspect-sigma", type=float, default=None, metavar="S",
+                   help="σ (relative) of the initialisation's prior keeping each part's cross-section aspect "
+                        "(depth / width) at the model's default, so that a size the first view cannot see "
+                        "follows the one it can (default 0: none)")
     p.add_argument("--proportions", default=None, metavar="FILE",
                    help="JSON object of the subject's known proportions (x_i names of the model -> value, metres "
                         "for lengths; any subset; or such an object under \"proportions\"), held instead of "

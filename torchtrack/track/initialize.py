@@ -58,6 +58,10 @@ BODY_UPRIGHT_SIGMA = 0.5
 # renders its body at this size (``torchtrack.data.experiments``). README, "Body size".
 BODY_SIZE = 0.9
 
+# σ of the initialisation's prior on each part's cross-section aspect (``InitConfig.aspect_sigma``,
+# ``aspect_problem``; 0: none, the paper)
+ASPECT_SIGMA = 0.0
+
 
 @dataclass
 class InitConfig:
@@ -80,6 +84,13 @@ class InitConfig:
     # the model's default proportions; None: ``BODY_SIZE`` for a body, 1 for an arm (ignored when
     # the proportions are held)
     size: float | None = None
+    # σ (relative) of stages 2–3's prior keeping each part's cross-section aspect a2 / a1 at the
+    # model's default (``aspect_problem``); None: ``ASPECT_SIGMA`` (0: off, the paper)
+    aspect_sigma: float | None = None
+
+    def aspect(self, model) -> float:
+        """σ of the aspect prior for ``model`` (0: none)."""
+        return float(ASPECT_SIGMA if self.aspect_sigma is None else self.aspect_sigma)
 
     def body_size(self, model) -> float:
         """The fraction of the default proportions the initialisation's prior centres on."""
@@ -104,18 +115,48 @@ class InitConfig:
 
 
 class SumProblem:
-    """The sum of two problems (e.g. the image cost and the click reprojection)."""
+    """The sum of problems (e.g. the image cost, the click reprojection and the aspect prior)."""
 
-    def __init__(self, a, b):
-        self.a, self.b = a, b
+    def __init__(self, *problems):
+        self.problems = problems
 
     def cost(self, x):
-        return self.a.cost(x) + self.b.cost(x)
+        return sum(p.cost(x) for p in self.problems)
 
     def linearize(self, x, free):
-        fa, ga, Ha = self.a.linearize(x, free)
-        fb, gb, Hb = self.b.linearize(x, free)
-        return fa + fb, ga + gb, Ha + Hb
+        parts = [p.linearize(x, free) for p in self.problems]
+        return tuple(sum(q[i] for q in parts) for i in range(3))
+
+
+def aspect_problem(model, sigma: float) -> LeastSquares | None:
+    """A prior keeping each part's cross-section aspect a2 / a1 at the model's default (beyond the
+    paper): residuals ``(log a2 − log a1 − log(a2₀ / a1₀)) / σ``, one per part, analytic Jacobian.
+
+    From one view a part's width across the viewing ray (a1 of a torso seen from the front or
+    back) is seen and its depth (a2) is not; fitted alone, the seen size grows to fit a wider body
+    and the unseen one stays at its default, so the part is too flat, and when the body turns the
+    tracker turns the part less to keep its silhouette wide (session 21). With the prior the unseen
+    size follows the seen one. ``sigma`` is relative (0.1: a 10 % change of the aspect costs as much
+    as a click 1 σ off); None for σ ≤ 0."""
+    if sigma <= 0:
+        return None
+    L = model.layout
+    parts = [p for p in model.part_names if f"{p}.a1" in L.names and f"{p}.a2" in L.names]
+    i1 = torch.tensor([L.names.index(f"{p}.a1") for p in parts], device=model.device)
+    i2 = torch.tensor([L.names.index(f"{p}.a2") for p in parts], device=model.device)
+    d = L.default.to(dtype=model.dtype, device=model.device)
+    ref = (d[i2] / d[i1]).log()
+    rows = torch.arange(len(parts), device=model.device)
+
+    def jac(x):
+        a1, a2 = x[:, i1].clamp_min(1e-6), x[:, i2].clamp_min(1e-6)
+        r = ((a2 / a1).log() - ref) / sigma                                 # (B, P)
+        J = x.new_zeros(x.shape[0], len(parts), x.shape[1])
+        J[:, rows, i2] = 1.0 / (sigma * a2)
+        J[:, rows, i1] = -1.0 / (sigma * a1)
+        return r, J
+
+    return LeastSquares(lambda x: jac(x)[0], jac, autograd_free=True)
 
 
 def click_targets(model, init, camera):
@@ -306,7 +347,8 @@ def _initialize(model, camera, features, init, k, cfg, cost, body_clicks):
     X = X[reproj <= max(cfg.flip_tolerance, float(reproj.min()) + 1.0)]
     clicks = _click_problem(model, cam, names, target, cfg.click_sigma)
     obj = Objective(model, cam, features, cost or CostConfig())
-    prob = SumProblem(BodyProblem(obj, edge_only=True), clicks)
+    aspect = aspect_problem(model, cfg.aspect(model))
+    prob = SumProblem(BodyProblem(obj, edge_only=True), clicks, *([aspect] if aspect is not None else []))
     kw = dict(dtype=model.dtype, device=model.device)
     lo, hi, W = L.lower.to(**kw), L.upper.to(**kw), L.metric(**kw)
     sizes = torch.tensor([n.endswith((".a1", ".a2")) for n in L.names])

@@ -196,7 +196,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    track_upright_sigma: float | None = None,
                    pipeline: bool | None = None, colour_edges: bool = False,
                    proportions: dict | None = None, proportions_source=None,
-                   size_prior: float | None = None, sigma_flow: float | None = None,
+                   size_prior: float | None = None, sigma_flow: float | None = None, aspect_sigma: float | None = None,
                    sample_metric: str | None = None, min_joint_separation: float | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
@@ -235,6 +235,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``size_prior``: the body size the initialisation's proportion prior pulls to, a fraction of
     the model's defaults (``InitConfig.size``; default ``initialize.BODY_SIZE`` = 0.9 for a body,
     1 for an arm; a monocular view cannot tell a body's size, so this sets its depth).
+    ``aspect_sigma``: σ (relative) of the initialisation's prior keeping each part's cross-section
+    aspect a2 / a1 at the model's default (``InitConfig.aspect_sigma``; default
+    ``initialize.ASPECT_SIGMA``; 0: none).
     ``estimate``: ``frame`` (each frame's least-cost hypothesis, Fig. 4) or ``lineage`` (offline:
     the history of the last frame's least-cost hypothesis, followed back through the pool's
     parents; ``estimate_rows`` and ``estimate_cost`` in the result say which row of each frame's
@@ -289,6 +292,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--sigma-flow", sigma_flow is None or sigma_flow > 0, sigma_flow),
               ("--upright-sigma", upright_sigma is None or upright_sigma > 0, upright_sigma),
               ("--size-prior", size_prior is None or 0.55 <= size_prior <= 1.45, size_prior),
+              ("--aspect-sigma", aspect_sigma is None or aspect_sigma >= 0, aspect_sigma),
               ("--track-upright-sigma", track_upright_sigma is None or track_upright_sigma >= 0, track_upright_sigma),
               ("--max-size", isinstance(max_size, int) and max_size >= 0, max_size),
               ("--sample-metric", sample_metric in (None, "layout", "joints"), sample_metric),
@@ -354,7 +358,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         cost = replace(cost, upright_sigma=track_upright_sigma)
     # the initialisation's cost: an arm's takes the tracking k, a body's keeps the defaults (k = 0.1)
     init_cost = CostConfig(k_occ=cost.k_occ) if kind == "arm" else None
-    init_cfg = InitConfig(upright_sigma=upright_sigma, hold_proportions=proportions is not None, size=size_prior)
+    init_cfg = InitConfig(upright_sigma=upright_sigma, hold_proportions=proportions is not None, size=size_prior,
+                          aspect_sigma=aspect_sigma)
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
                     dynamics=dynamics, memory=memory, jumps=jumps, flow_proposal=flow_proposal,
@@ -407,7 +412,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
                         "proportions": None if proportions is None else dict(proportions),
-                        "size_prior": init_cfg.body_size(m)}}
+                        "size_prior": init_cfg.body_size(m), "aspect_sigma": init_cfg.aspect(m)}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
         out["settings"].pop("trial_scales")         # CSS runs its own optimiser settings
@@ -449,7 +454,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     # one initialisation for every method: the paper's pool size (or more), cut to k
                     k_init = max(cfg.hypotheses, d["hypotheses"])
                     key = (name, k_init, rng.start, None if init_cost is None else init_cost.k_occ, init_cfg.upright(m),
-                           init_cfg.body_size(m),
+                           init_cfg.body_size(m), init_cfg.aspect(m),
                            None if proportions is None else tuple(sorted(proportions.items())))
                     if init_cache is not None and key in init_cache:
                         pool, info = init_cache[key]
