@@ -134,10 +134,12 @@ def aspect_problem(model, sigma: float) -> LeastSquares | None:
 
     From one view a part's width across the viewing ray (a1 of a torso seen from the front or
     back) is seen and its depth (a2) is not; fitted alone, the seen size grows to fit a wider body
-    and the unseen one stays at its default, so the part is too flat, and when the body turns the
-    tracker turns the part less to keep its silhouette wide (session 21). With the prior the unseen
-    size follows the seen one. ``sigma`` is relative (0.1: a 10 % change of the aspect costs as much
-    as a click 1 σ off); None for σ ≤ 0."""
+    and the unseen one stays at its default, so the part comes out too flat. With the prior the
+    unseen size follows the seen one. (Session 21 suspected the flat torso of the body
+    experiment's lag behind the body's turn; with σ = 0.1 the lag did not shrink and the
+    experiment's seeds were level, so it is off by default: README, *Session 21*.) ``sigma`` is
+    relative (0.1: a 10 % change of the aspect costs as much as a click 1 σ off); returns None for
+    σ ≤ 0."""
     if sigma <= 0:
         return None
     L = model.layout
