@@ -309,12 +309,18 @@ def test_track_cli_ftol(body_seq, tmp_path, capsys):
     r1 = json.loads(out.read_text())
     assert r1["settings"]["ftol"] == 1.0
     assert sum(r1["evaluations_per_frame"][1:]) < sum(r0["evaluations_per_frame"][1:])
+    _rejects_bad_values(body_seq, tmp_path, capsys, "--ftol", ("-1", "nan"))
+
+
+def _rejects_bad_values(body_seq, tmp_path, capsys, option, values):
+    """``track OPTION value`` is one clear error naming the option, exit 2, no result, for each value."""
+    from torchtrack.cli import main
     bad = tmp_path / "bad.json"
-    for value in ("-1", "nan"):
+    for value in values:
         capsys.readouterr()
-        assert main(["track", str(body_seq), "--out", str(bad), "--quiet", "--frames", "0:2", "--ftol", value]) == 2
+        assert main(["track", str(body_seq), "--out", str(bad), "--quiet", "--frames", "0:2", option, value]) == 2
         err = capsys.readouterr().err
-        assert "--ftol" in err and "Traceback" not in err
+        assert option in err and "Traceback" not in err
         assert not bad.exists()
 
 
@@ -916,24 +922,15 @@ def test_track_cli_aspect_sigma(body_seq, tmp_path, capsys):
     frame's parts keep nearer the default aspect a2 / a1 than without it (the default, 0); a negative
     or NaN value is one clear error, exit 2, no result."""
     from torchtrack.cli import main
-    L = BodyModel("human").layout
-    parts = [p for p in BodyModel("human").part_names if f"{p}.a1" in L.names]
-    i1 = [L.names.index(f"{p}.a1") for p in parts]
-    i2 = [L.names.index(f"{p}.a2") for p in parts]
-    ref = np.log(L.default.numpy()[i2] / L.default.numpy()[i1])
+    from torchtrack.track.initialize import aspect_problem
+    deviation = aspect_problem(BodyModel("human", dtype=torch.float64), 1.0).residual   # log(a2/a1) − default's
     spread = {}
     for label, extra in (("off", []), ("on", ["--aspect-sigma", "0.02"])):
         out = tmp_path / f"{label}.json"
         assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--frames", "0:1"] + extra) == 0
         r = json.loads(out.read_text())
         assert r["settings"]["aspect_sigma"] == (0.02 if extra else 0.0)
-        x = np.asarray(r["parameters"]["values"][0])
-        spread[label] = float(np.abs(np.log(x[i2] / x[i1]) - ref).max())
+        x = torch.tensor(r["parameters"]["values"][:1], dtype=torch.float64)
+        spread[label] = float(deviation(x).abs().max())
     assert spread["on"] < 0.5 * spread["off"], spread
-    bad = tmp_path / "bad.json"
-    for value in ("-1", "nan"):
-        capsys.readouterr()
-        assert main(["track", str(body_seq), "--out", str(bad), "--quiet", "--frames", "0:1", "--aspect-sigma", value]) == 2
-        err = capsys.readouterr().err
-        assert "--aspect-sigma" in err and "Traceback" not in err
-        assert not bad.exists()
+    _rejects_bad_values(body_seq, tmp_path, capsys, "--aspect-sigma", ("-1", "nan"))

@@ -115,10 +115,11 @@ class InitConfig:
 
 
 class SumProblem:
-    """The sum of problems (e.g. the image cost, the click reprojection and the aspect prior)."""
+    """The sum of problems (e.g. the image cost, the click reprojection and the aspect prior);
+    None among them is left out (a prior that is off)."""
 
     def __init__(self, *problems):
-        self.problems = problems
+        self.problems = [p for p in problems if p is not None]
 
     def cost(self, x):
         return sum(p.cost(x) for p in self.problems)
@@ -144,8 +145,8 @@ def aspect_problem(model, sigma: float) -> LeastSquares | None:
         return None
     L = model.layout
     parts = [p for p in model.part_names if f"{p}.a1" in L.names and f"{p}.a2" in L.names]
-    i1 = torch.tensor([L.names.index(f"{p}.a1") for p in parts], device=model.device)
-    i2 = torch.tensor([L.names.index(f"{p}.a2") for p in parts], device=model.device)
+    i1 = torch.tensor([L.index(f"{p}.a1") for p in parts], device=model.device)
+    i2 = torch.tensor([L.index(f"{p}.a2") for p in parts], device=model.device)
     d = L.default.to(dtype=model.dtype, device=model.device)
     ref = (d[i2] / d[i1]).log()
     rows = torch.arange(len(parts), device=model.device)
@@ -349,8 +350,7 @@ def _initialize(model, camera, features, init, k, cfg, cost, body_clicks):
     X = X[reproj <= max(cfg.flip_tolerance, float(reproj.min()) + 1.0)]
     clicks = _click_problem(model, cam, names, target, cfg.click_sigma)
     obj = Objective(model, cam, features, cost or CostConfig())
-    aspect = aspect_problem(model, cfg.aspect(model))
-    prob = SumProblem(BodyProblem(obj, edge_only=True), clicks, *([aspect] if aspect is not None else []))
+    prob = SumProblem(BodyProblem(obj, edge_only=True), clicks, aspect_problem(model, cfg.aspect(model)))
     kw = dict(dtype=model.dtype, device=model.device)
     lo, hi, W = L.lower.to(**kw), L.upper.to(**kw), L.metric(**kw)
     sizes = torch.tensor([n.endswith((".a1", ".a2")) for n in L.names])

@@ -141,6 +141,8 @@ TRIAL_SCALES = {"arm": (1.0, 0.5), "human": (1.0,)}
 # accepted step lowers its cost by less than ftol (1 + |f|) stops, and the frame's optimisation ends
 # when all have (1e-12: effectively never before ``iterations``)
 FTOL = {"arm": 1e-12, "human": 1e-12}
+# the settings of mht's and single's optimiser runs, which css and the particle filters do not use
+OPTIMISER_SETTINGS = ("trial_scales", "trial_pick", "ftol")
 # the metric of the eigenproblem whose most uncertain directions mht samples
 # (``MHTConfig.sample_metric``; ``track --sample-metric``; ``layout`` is the paper's) and the
 # separation of the kept hypotheses' 3D joints (``MHTConfig.min_joint_separation``, metres RMS;
@@ -415,14 +417,13 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "size_prior": init_cfg.body_size(m), "aspect_sigma": init_cfg.aspect(m)}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
-        out["settings"].pop("trial_scales")         # CSS runs its own optimiser settings
-        out["settings"].pop("trial_pick")
-        out["settings"].pop("ftol")
+        for key in OPTIMISER_SETTINGS:              # CSS runs its own optimiser settings
+            out["settings"].pop(key)
     if particle:
         out["settings"].update(particles=pcfg.particles, layers=layers if method == "apf" else 1,
                                survival=survival, diffusion=diffusion, velocity=0.0, start=pf_start)
         for key in ("directions", "factor", "sample_metric", "min_joint_separation", "flow_support",
-                    "trial_scales", "trial_pick", "ftol"):       # mht's (and single's) alone
+                    *OPTIMISER_SETTINGS):                         # mht's (and single's) alone
             out["settings"].pop(key)
     out["evaluations_per_frame"] = []
     writer = None
