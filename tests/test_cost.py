@@ -718,3 +718,89 @@ def test_rows_map_trial_points_to_their_hypotheses(scene):
     f1, g1, H1 = BodyProblem(obj).linearize(Y, free, rows=rows)
     assert torch.allclose(f1, f0[rows], atol=1e-7)
     assert torch.allclose(g1, g0[rows], rtol=1e-4, atol=1e-7) and torch.allclose(H1, H0[rows], rtol=1e-4, atol=1e-6)
+
+
+def test_median_background_and_foreground_map_of_a_moving_square():
+    """A textured square crossing a textured background: the median of the frames is the
+    background wherever the square covered a pixel in fewer than half of them; the foreground
+    map is near 1 on the square and near 0 elsewhere, with the threshold following the frame's
+    noise (σ 4 and σ 12 grey levels alike); a background of another size is one clear error."""
+    from torchtrack.image import foreground_map, median_background
+    rng = np.random.default_rng(1)
+    bg = cv2.GaussianBlur(rng.integers(0, 255, (120, 200, 3)).astype(np.uint8), (0, 0), 1.5)
+    tex = 20 + cv2.GaussianBlur(rng.integers(0, 255, (40, 40, 3)).astype(np.uint8), (0, 0), 1.0) // 2   # darker
+    for noise in (4.0, 12.0):
+        frames = []
+        for i in range(9):
+            f = bg.copy()
+            f[40:80, 10 + 18 * i:50 + 18 * i] = tex
+            f = np.clip(f + rng.normal(0, noise, f.shape), 0, 255).astype(np.uint8)
+            frames.append(f)
+        med = median_background(frames)
+        assert med.shape == bg.shape and med.dtype == np.uint8
+        assert np.abs(med.astype(float) - bg).mean() < 0.5 * noise      # the square is gone
+        fg = foreground_map(frames[4], med)
+        square = np.zeros(fg.shape, bool)
+        square[44:76, 86:118] = True                                   # frame 4's square, 4 px in
+        away = np.ones(fg.shape, bool)
+        away[34:86, 76:132] = False
+        assert fg.dtype == np.float32 and fg.min() >= 0 and fg.max() <= 1
+        assert fg[square].mean() > 0.9, noise
+        assert fg[away].mean() < 0.1 and (fg[away] > 0.5).mean() < 0.02, noise
+    with pytest.raises(ValueError, match="background is 100x120"):
+        foreground_map(frames[0], bg[:, :100])
+
+
+def test_flow_term_ignores_previous_points_on_the_background():
+    """``CostConfig.flow_foreground``: with a background image, a node whose previous image point
+    lay on the background gets no flow weight (a previous pose beside the body: its nodes on the
+    static background, whose zero flow would hold the pose there), while a previous pose on the
+    body keeps its weights; without a background the weights are the flow's own."""
+    from torchtrack.data.synth import Renderer
+    cam = Camera.default(320, 240)
+    r = Renderer("human", cam, seed=3, noise=2.0)
+    m = BodyModel("human")
+    L = m.layout
+    x0 = L.vector({"root_tz": 4.0, "l_elbow_flex": 0.6})
+    x1 = L.vector({"root_tz": 4.0, "root_tx": 0.02, "l_elbow_flex": 0.7})
+    f0, f1 = r.render(x0).image, r.render(x1).image
+    aside = x0.clone()
+    aside[L.index("root_tx")] += 1.2                                   # beside the body, on the background
+    plain = compute_features(f1, f0)
+    gated = compute_features(f1, f0, background=r.background)
+    assert plain.foreground_prev is None and gated.foreground_prev.shape == (240, 320)
+    conf = {}
+    for label, feats in (("plain", plain), ("gated", gated)):
+        for pose, xp in (("on", x0), ("aside", aside)):
+            conf[label, pose] = Objective(m, cam, feats, x_prev=xp[None]).flow_conf
+    seen = lambda c: float(c.sum())                                      # noqa: E731
+    assert seen(conf["plain", "aside"]) > 0.5 * seen(conf["plain", "on"])  # the flow alone trusts both
+    assert seen(conf["gated", "aside"]) < 0.05 * seen(conf["plain", "aside"])
+    assert seen(conf["gated", "on"]) > 0.7 * seen(conf["plain", "on"])
+    off = Objective(m, cam, gated, CostConfig(flow_foreground=False), x_prev=aside[None]).flow_conf
+    assert torch.equal(off, conf["plain", "aside"])
+
+
+def test_foreground_edges_mark_a_still_outline():
+    """``FeatureConfig.foreground_edges``: a square that does not move has no motion boundary of
+    its own, but differs from the empty scene; with the option its outline is marked in the
+    motion-boundary map (the edge weights), its interior and the far background are not, and
+    without a background the option changes nothing."""
+    from torchtrack.image import FeatureConfig
+    rng = np.random.default_rng(2)
+    bg = cv2.GaussianBlur(rng.integers(0, 255, (120, 160)).astype(np.uint8), (0, 0), 1.5)
+    f = bg.copy()
+    f[30:90, 50:110] = 30 + cv2.GaussianBlur(rng.integers(0, 255, (60, 60)).astype(np.uint8), (0, 0), 1.0) // 3
+    on = FeatureConfig(foreground_edges=True)
+    plain = compute_features(f, f).motion_boundary.numpy()
+    marked = compute_features(f, f, on, background=bg).motion_boundary.numpy()
+    ring = np.zeros(plain.shape, bool)
+    ring[28:92, 48:112] = True
+    ring[32:88, 52:108] = False
+    inside = np.zeros(plain.shape, bool)
+    inside[45:75, 65:95] = True
+    far = np.ones(plain.shape, bool)
+    far[15:105, 35:125] = False
+    assert plain[ring].mean() < 0.1                                     # a still square: no motion boundary
+    assert marked[ring].mean() > 0.8 and marked[inside].max() < 0.1 and marked[far].max() < 0.1
+    assert np.array_equal(compute_features(f, f, on).motion_boundary.numpy(), plain)

@@ -934,3 +934,35 @@ def test_track_cli_aspect_sigma(body_seq, tmp_path, capsys):
         spread[label] = float(deviation(x).abs().max())
     assert spread["on"] < 0.5 * spread["off"], spread
     _rejects_bad_values(body_seq, tmp_path, capsys, "--aspect-sigma", ("-1", "nan"))
+
+
+def test_track_cli_background(body_seq, tmp_path, capsys):
+    """``track --background median|FILE``: recorded in the settings, the median of the frames or the
+    file taken as the empty scene (a file holding the first frame makes the flow term's weights
+    differ from the median's: the run's costs change); a missing file, an unreadable one or one of
+    another size is one clear error naming the file, exit 2, no result."""
+    from torchtrack.cli import main
+    from torchtrack.data.sequence import Sequence
+    costs = {}
+    scene = tmp_path / "scene.png"
+    cv2.imwrite(str(scene), Sequence(body_seq).frame(0))
+    for label, extra in (("none", []), ("median", ["--background", "median"]), ("file", ["--background", str(scene)])):
+        out = tmp_path / f"{label}.json"
+        assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--frames", "0:3"] + extra) == 0
+        r = json.loads(out.read_text())
+        assert r["settings"]["background"] == (extra[1] if extra else None)
+        costs[label] = r["hypotheses"][-1]["cost"]
+    assert costs["median"] != costs["none"] and costs["file"] != costs["median"]
+    small = tmp_path / "small.png"
+    cv2.imwrite(str(small), np.zeros((10, 12, 3), np.uint8))
+    junk = tmp_path / "junk.png"
+    junk.write_text("not an image")
+    bad = tmp_path / "bad.json"
+    for path, match in ((tmp_path / "missing.png", "no such background image"),
+                        (junk, "cannot read the background"), (small, "background is 12x10")):
+        capsys.readouterr()
+        assert main(["track", str(body_seq), "--out", str(bad), "--quiet", "--frames", "0:2",
+                     "--background", str(path)]) == 2
+        err = capsys.readouterr().err
+        assert match in err and str(path) in err and "Traceback" not in err
+        assert not bad.exists()

@@ -241,7 +241,8 @@ def cmd_track(args) -> int:
                          estimate=args.estimate, flow_proposal=args.flow_proposal, fb_relative=args.fb_relative,
                          flow_support=args.flow_support, flow_seen=args.flow_seen, trial_scales=args.trial_scales,
                          trial_pick=args.trial_pick, arm_root=args.arm_root,
-                         root_dynamics=args.root_dynamics, ftol=args.ftol)
+                         root_dynamics=args.root_dynamics, ftol=args.ftol, background=args.background,
+                         foreground_edges=args.foreground_edges)
     write_result(res, args.out)
     t = res["time_per_frame"]
     print(json.dumps({"result": str(args.out), "model": res["model"], "frames": len(t),
@@ -441,6 +442,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "else the preset's own)")
     p.add_argument("--dynamics", type=float, default=None,
                    help="sigma (metric units) of a prior around each predicted pose (default 1; 0: none, the paper)")
+    p.add_argument("--background", default=None, metavar="median|FILE",
+                   help="the empty scene, for foreground maps of each frame: 'median' (the per-pixel median of "
+                        "the tracked frames: a static camera) or an image file of the frames' size; the flow term "
+                        "then ignores nodes whose previous image point lay on the background (default: none, the paper)")
+    p.add_argument("--foreground-edges", action="store_true",
+                   help="with --background: edges on the outline of the foreground weigh as motion boundaries")
     p.add_argument("--colour-edges", action="store_true",
                    help="edges from the colour image's gradient (Di Zenzo) instead of the grey image's (the paper)")
     p.add_argument("--jumps", type=int, default=0,

@@ -45,6 +45,11 @@ class FeatureConfig:
         mb_sigma: Gaussian smoothing of the motion-boundary map (pixels).
         edge_quantile: the edge strength of this quantile of the frame's pixels is the edge
             scale; candidate strengths are measured in units of it.
+        foreground_edges: with a background image (``compute_features(..., background=)``), the
+            motion-boundary map is raised to the foreground map's boundary band (the boundary of
+            foreground > ½, ``foreground_boundary``), so that an edge on
+            the outline of whatever differs from the empty scene weighs as a motion boundary, moving
+            or not. False (the default): the motion-boundary map alone.
         colour_edges: for a colour frame, the edge gradient (gx, gy) is the colour image's
             (Di Zenzo's structure tensor of the three smoothed channels: magnitude √(λ₊/3), so
             that a grey frame gives the grey gradient, along the principal eigenvector, signed
@@ -63,6 +68,7 @@ class FeatureConfig:
     mb_sigma: float = 3.0
     edge_quantile: float = 0.98
     colour_edges: bool = False
+    foreground_edges: bool = False
     device: str | torch.device = "cpu"
     dtype: torch.dtype = torch.float32
 
@@ -108,6 +114,9 @@ class FrameFeatures:
         outlier: forward-backward inconsistency in [0, 1] at this frame's pixels (zeros without flow).
         motion_boundary: smoothed motion-boundary map in [0, 1] (ones without flow: no motion
             information, so no edge is down-weighted).
+        foreground, foreground_prev: (H, W) or None, the foreground probability in [0, 1] of
+            this frame and of the previous one against a background image of the empty scene
+            (``foreground_map``; None without a background, or without a previous frame).
     """
 
     smooth: torch.Tensor
@@ -120,6 +129,8 @@ class FrameFeatures:
     flow_fw: torch.Tensor | None = None
     flow_bw: torch.Tensor | None = None
     config: FeatureConfig = field(default_factory=FeatureConfig)
+    foreground: torch.Tensor | None = None
+    foreground_prev: torch.Tensor | None = None
     _stacks: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -139,7 +150,8 @@ class FrameFeatures:
     # the stacks the cost samples (edge maps; forward and backward flow): made once per frame
     # (``prepare``), read by every Objective
     EDGE_STACK, FLOW_FW, FLOW_BW = ("gx", "gy", "motion_boundary"), ("flow_fw",), ("flow_bw",)
-    COST_STACKS = (EDGE_STACK, FLOW_FW, FLOW_BW)
+    FOREGROUND_PREV = ("foreground_prev",)
+    COST_STACKS = (EDGE_STACK, FLOW_FW, FLOW_BW, FOREGROUND_PREV)
 
     def stack(self, names) -> torch.Tensor:
         """(1, C, H, W) of the named maps (``flow_fw`` counts as two channels), kept: the maps
@@ -331,9 +343,60 @@ def _smooth_gradient(grey: np.ndarray, cfg: FeatureConfig, kw: dict, k: int, gra
     return smooth[0, 0], gx, gy, torch.sqrt(gx * gx + gy * gy)
 
 
+def median_background(frames, max_frames: int = 48) -> np.ndarray:
+    """The per-pixel temporal median of ``frames`` (a sequence of equal-size uint8 images (H, W[, 3]),
+    at most ``max_frames`` of them taken evenly): a static camera's empty scene, wherever the
+    person has moved off a pixel for more than half of the frames. (Where the person stays put,
+    the median holds the person too, and the foreground map there is 0: no information, not wrong
+    information, for ``foreground_map``'s uses.)"""
+    frames = list(frames)
+    if not frames:
+        raise ValueError("no frames to take a background from")
+    if len(frames) > max_frames:
+        frames = [frames[int(i)] for i in np.linspace(0, len(frames) - 1, max_frames).round()]
+    shapes = {f.shape for f in frames}
+    if len(shapes) != 1:
+        raise ValueError(f"frames of different sizes: {sorted(shapes)}")
+    return np.median(np.stack(frames), axis=0).round().astype(np.uint8)
+
+
+def foreground_map(image: np.ndarray, background: np.ndarray, sigma: float = 1.5,
+                   floor: float = 10.0) -> np.ndarray:
+    """(H, W) float32 foreground probability of ``image`` against ``background`` (uint8 images of one
+    size, BGR or grey): ``1 − exp(−(d / τ)²)`` with d the largest channel difference of the two
+    images smoothed by a Gaussian of ``sigma``, and τ = max(``floor``, 4 · 1.4826 · median(d)) grey
+    levels, the frame's own noise level (the median pixel is background) times four, so that the
+    threshold follows the camera's noise and compression rather than a number fitted to one
+    renderer."""
+    if image.shape != background.shape:
+        h, w = background.shape[:2]
+        raise ValueError(f"background is {w}x{h}, the frame {image.shape[1]}x{image.shape[0]}")
+    k = _kernel(sigma)
+    a = cv2.GaussianBlur(image, (k, k), sigma).astype(np.float32)
+    b = cv2.GaussianBlur(background, (k, k), sigma).astype(np.float32)
+    d = cv2.absdiff(a, b)
+    if d.ndim == 3:
+        d = d.max(axis=2)
+    tau = max(float(floor), 4.0 * 1.4826 * float(np.median(d[::4, ::4])))
+    return cv2.subtract(1.0, cv2.exp(cv2.multiply(d, d, scale=-1.0 / (tau * tau))))
+
+
+def foreground_boundary(foreground: np.ndarray, sigma: float) -> np.ndarray:
+    """(H, W) float32 in [0, 1]: the boundary band of ``foreground`` > ½ (its 5×5 morphological
+    gradient, about 4 px wide), smoothed by a Gaussian of ``sigma`` and doubled, as
+    ``_motion_boundary`` treats the flow's discontinuities, so that the band's middle reaches 1 for
+    the default σ of 3 px (``FeatureConfig.foreground_edges``)."""
+    mask = (foreground > 0.5).astype(np.uint8)
+    band = cv2.morphologyEx(mask, cv2.MORPH_GRADIENT, np.ones((5, 5), np.uint8)).astype(np.float32)
+    k = _kernel(sigma)
+    return cv2.min(cv2.multiply(cv2.GaussianBlur(band, (k, k), sigma), 2.0), 1.0)
+
+
 def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
-                     config: FeatureConfig | None = None) -> FrameFeatures:
-    """Descriptors of ``image`` (BGR or grey uint8 (H, W[, 3])), with flow from ``prev`` if given."""
+                     config: FeatureConfig | None = None, background: np.ndarray | None = None) -> FrameFeatures:
+    """Descriptors of ``image`` (BGR or grey uint8 (H, W[, 3])), with flow from ``prev`` if given,
+    and with ``background`` (the empty scene, an image of the frame's size and channels) the
+    foreground maps of this frame and of ``prev`` (``foreground_map``)."""
     cfg = config or FeatureConfig()
     maps = flow_maps(image, prev, cfg)
     grey = maps["grey"]
@@ -353,4 +416,13 @@ def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
     else:                                                  # no flow: no outliers, every edge a boundary
         ffw = fbw = None
         outlier, mb = torch.zeros(H, W, **kw), torch.ones(H, W, **kw)
-    return FrameFeatures(smooth, gx, gy, mag, edge_scale, outlier, mb, ffw, fbw, cfg)
+    fg = fgp = None
+    if background is not None:
+        fg_np = foreground_map(image, background)
+        fg = torch.from_numpy(fg_np).to(**kw)
+        if prev is not None:
+            fgp = torch.from_numpy(foreground_map(prev, background)).to(**kw)
+        if cfg.foreground_edges:
+            mb = torch.maximum(mb, torch.from_numpy(foreground_boundary(fg_np, cfg.mb_sigma)).to(mb))
+    return FrameFeatures(smooth, gx, gy, mag, edge_scale, outlier, mb, ffw, fbw, cfg, foreground=fg,
+                         foreground_prev=fgp)

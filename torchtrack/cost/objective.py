@@ -82,6 +82,12 @@ class CostConfig:
         assign_temperature: T (units of ν) of the soft assignment over a node's candidates.
         backing_offset: pixels outside a contour node where the pool's z-buffer is read: if
             another body part lies there, the node's outlier option costs k ρ_out, not ρ_out.
+        flow_foreground: where the frame has a foreground map of the previous frame (a
+            background image was given: ``compute_features(..., background=)``), each node's flow
+            confidence is multiplied by the foreground probability at its previous image point: a
+            node whose previous pose put it on the background (a drifted limb, a part drawn wider
+            than the body) is not held there by the background's zero flow. Without a background
+            it does nothing.
     """
 
     robust: str = "lorentzian"
@@ -105,6 +111,7 @@ class CostConfig:
     weak_edge_cost: float = 1.0
     assign_temperature: float = 0.5
     backing_offset: float = 4.0
+    flow_foreground: bool = True
 
 
 @dataclass
@@ -221,6 +228,9 @@ class Objective:
                     vp = node_visibility(sp.nodes, sp.normals, uvp, dp, model, self.camera, self.cfg.occlusion_scale,
                                          self.cfg.occlusion_tol, model.inside_neighbours(xp, sp))
                     self.flow_conf = self.flow_conf * (vp.interior | vp.contour).to(self.flow_conf)
+                if self.cfg.flow_foreground and features.foreground_prev is not None:
+                    fgp = features.sample(features.stack(features.FOREGROUND_PREV), uvp)[..., 0]
+                    self.flow_conf = self.flow_conf * fgp.to(self.flow_conf)
             if flow_gate is not None:                # (Bp, P): each previous part's weight in the flow term
                 self.flow_conf = self.flow_conf * flow_gate.to(**kw).index_select(1, model.node_part)
 

@@ -27,12 +27,13 @@ from dataclasses import replace
 from pathlib import Path
 
 import cv2
+import numpy as np
 import torch
 
 from ..cost import CostConfig
 from ..data.sequence import Sequence
 from ..errors import InputError, read_json
-from ..image import FeatureConfig, compute_features
+from ..image import FeatureConfig, compute_features, median_background
 from ..model import BodyModel
 from ..progress import Progress
 from .hypotheses import MHTConfig, MultipleHypothesisTracker, carry
@@ -106,6 +107,8 @@ MAX_SIZE = 0
 # body (7 × 2472) lost with it in every thread split tried (4.1 -> 2.5–3.6 frames/s: its tensor
 # operations use both cores).
 PIPELINE_NODES = 5000
+# the most frames ``track --background median`` takes its per-pixel median over (evenly spaced)
+BACKGROUND_FRAMES = 48
 
 # σ (metric units: 0.1 rad, 5 cm of root) of the Gaussian prior around each hypothesis' predicted
 # pose while it is optimised (``MHTConfig.dynamics``; 0 is the paper). Session 8, every sequence
@@ -199,7 +202,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    pipeline: bool | None = None, colour_edges: bool = False,
                    proportions: dict | None = None, proportions_source=None,
                    size_prior: float | None = None, sigma_flow: float | None = None, aspect_sigma: float | None = None,
-                   sample_metric: str | None = None, min_joint_separation: float | None = None) -> dict:
+                   sample_metric: str | None = None, min_joint_separation: float | None = None,
+                   background: str | None = None, foreground_edges: bool = False) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -225,6 +229,11 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     0, the default: track at full size; see ``MAX_SIZE``).
     ``dynamics``: σ (metric units) of a Gaussian prior around each hypothesis' predicted pose while
     it is optimised (mht, single; default ``DYNAMICS`` = 1; 0: none, as the paper).
+    ``background``: ``median`` (the per-pixel median of the tracked frames, ``median_background``)
+    or the path of an image of the empty scene, at the frames' size: each frame gets foreground
+    maps against it (``foreground_map``), which the cost reads (``CostConfig.flow_foreground``);
+    None (the default): none, as the paper. ``foreground_edges``: with a background, edges on the
+    foreground's outline weigh as motion boundaries too (``FeatureConfig.foreground_edges``).
     ``pipeline``: compute the next frame's descriptors in a background thread while this one is
     tracked, torch on one thread meanwhile (default: for pools of at most ``PIPELINE_NODES`` nodes
     in all, i.e. the arm's; ``settings["pipeline"]`` says which ran). The results are the same.
@@ -395,7 +404,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     else:
         tracker = MultipleHypothesisTracker(m, cam, cfg, cost, free=free)
     fcfg = FeatureConfig(flow_preset=flow_preset, flow_refinement=flow_refinement, colour_edges=bool(colour_edges),
+                         foreground_edges=bool(foreground_edges),
                          fb_relative=FB_RELATIVE if fb_relative is None else fb_relative)
+    scene = scene_background(seq, rng, background, size if work < 1 else None)
     out = {"model": m.name, "joints": m.joint_names, "frames": [], "joints3d": [], "joints2d": [],
            "parameters": {"names": m.layout.names, "values": []}, "hypotheses": [], "time_per_frame": [],
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
@@ -414,7 +425,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
                         "proportions": None if proportions is None else dict(proportions),
-                        "size_prior": init_cfg.body_size(m), "aspect_sigma": init_cfg.aspect(m)}}
+                        "size_prior": init_cfg.body_size(m), "aspect_sigma": init_cfg.aspect(m),
+                        "background": background, "flow_foreground": cost.flow_foreground,
+                        "foreground_edges": bool(foreground_edges)}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
         for key in OPTIMISER_SETTINGS:              # CSS runs its own optimiser settings
@@ -435,15 +448,16 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     # small pools are dispatch-bound on one core: the next frame's descriptors are then computed in
     # a background thread on the other, and torch keeps to one thread (``PIPELINE_NODES``)
     n_rows = (pcfg.particles if particle else cfg.hypotheses) * m.n_nodes
-    background = n_rows <= PIPELINE_NODES if pipeline is None else bool(pipeline)
-    out["settings"]["pipeline"] = background
+    threaded = n_rows <= PIPELINE_NODES if pipeline is None else bool(pipeline)
+    out["settings"]["pipeline"] = threaded
     threads = torch.get_num_threads()
-    if background and m.device.type == "cpu":
+    if threaded and m.device.type == "cpu":
         torch.set_num_threads(1)
     frames_in = None
     try:
         with Progress(len(rng), f"track ({method}, k={cfg.hypotheses})", enabled=progress) as bar:
-            frames_in = _prefetch(seq.frames(rng.start, rng.stop), None if work == 1 else size, fcfg, background)
+            frames_in = _prefetch(seq.frames(rng.start, rng.stop), None if work == 1 else size, fcfg, threaded,
+                                  scene)
             for t in rng:
                 t0 = time.perf_counter()                  # the wait for this frame's descriptors counts
                 item = next(frames_in, None)
@@ -555,9 +569,10 @@ def _lineage_estimate(out: dict, pools: list, model, camera) -> torch.Tensor:
     return X
 
 
-def _prefetch(frames, size, fcfg, background: bool = True):
+def _prefetch(frames, size, fcfg, background: bool = True, scene: np.ndarray | None = None):
     """Yield (frame, working image, its ``FrameFeatures`` with flow from the previous one) for each
-    frame of the iterator ``frames``, resampled to ``size`` (w, h) (or not, when None). With
+    frame of the iterator ``frames``, resampled to ``size`` (w, h) (or not, when None), with
+    foreground maps against ``scene`` (the empty scene at the working size) if given. With
     ``background``, frame t + 1 is read and its descriptors computed in a background thread while
     frame t is tracked (OpenCV and torch kernels release the interpreter lock). Errors (a bad frame)
     surface when their frame is reached."""
@@ -571,7 +586,7 @@ def _prefetch(frames, size, fcfg, background: bool = True):
         except StopIteration:
             return None
         img = full if size is None else cv2.resize(full, size, interpolation=cv2.INTER_AREA)
-        return full, img, compute_features(img, prev_img, fcfg).prepare()
+        return full, img, compute_features(img, prev_img, fcfg, background=scene).prepare()
 
     if not background:
         item = load(None)
@@ -587,6 +602,29 @@ def _prefetch(frames, size, fcfg, background: bool = True):
                 return
             job = pool.submit(load, item[1])
             yield item
+
+
+def scene_background(seq, rng: range, spec: str | None, size: tuple | None = None) -> np.ndarray | None:
+    """The image of the empty scene that ``track --background`` names, at the working ``size`` (w, h)
+    (None: the frames' own): None for None or ``none``; ``median``: the per-pixel median of the
+    frames of ``rng`` (at most ``BACKGROUND_FRAMES`` of them, evenly spaced; ``median_background``);
+    otherwise the path of an image file of the frames' size."""
+    if spec is None or spec == "none":
+        return None
+    if spec == "median":
+        step = max(1, -(-len(rng) // BACKGROUND_FRAMES))
+        bg = median_background([f for i, f in enumerate(seq.frames(rng.start, rng.stop)) if i % step == 0])
+    else:
+        path = Path(spec)
+        if not path.is_file():
+            raise InputError("no such background image", path)
+        bg = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bg is None:
+            raise InputError("cannot read the background as an image", path)
+        W, H = seq.camera.width, seq.camera.height
+        if bg.shape[:2] != (H, W):
+            raise InputError(f"the background is {bg.shape[1]}x{bg.shape[0]}, the frames {W}x{H}", path)
+    return bg if size is None else cv2.resize(bg, size, interpolation=cv2.INTER_AREA)
 
 
 def _parents(pool: torch.Tensor, optimised: torch.Tensor, layout) -> torch.Tensor:
