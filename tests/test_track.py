@@ -950,7 +950,7 @@ def test_track_cli_background(body_seq, tmp_path, capsys):
         out = tmp_path / f"{label}.json"
         assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--frames", "0:3"] + extra) == 0
         r = json.loads(out.read_text())
-        assert r["settings"]["background"] == (extra[1] if extra else None)
+        assert r["settings"]["background"] == r["settings"]["background_used"] == (extra[1] if extra else None)
         costs[label] = r["hypotheses"][-1]["cost"]
     assert costs["median"] != costs["none"] and costs["file"] != costs["median"]
     small = tmp_path / "small.png"
@@ -966,3 +966,66 @@ def test_track_cli_background(body_seq, tmp_path, capsys):
         err = capsys.readouterr().err
         assert match in err and str(path) in err and "Traceback" not in err
         assert not bad.exists()
+
+
+def test_still_body_keeps_its_flow():
+    """A body that stood still while the background was taken (the background holds it): the
+    foreground map on it is 0, so the flow term would drop every node of it. ``still_body``
+    finds those pixels (inside the body's rasterised silhouette, where the foreground is under ½),
+    and ``FrameFeatures.with_still`` gives the flow term its weights back there, while a pose
+    beside the body, on the true background, stays gated."""
+    from torchtrack.cost import Objective
+    from torchtrack.data.synth import Renderer
+    from torchtrack.image import compute_features
+    from torchtrack.track.run import still_body
+    cam = Camera.default(320, 240)
+    r = Renderer("human", cam, seed=3, noise=2.0)
+    m = BodyModel("human")
+    L = m.layout
+    x0 = L.vector({"root_tz": 4.0, "l_elbow_flex": 0.6})
+    x1 = L.vector({"root_tz": 4.0, "root_tx": 0.01, "l_elbow_flex": 0.65})
+    f0, f1 = r.render(x0).image, r.render(x1).image
+    aside = x0.clone()
+    aside[L.index("root_tx")] += 1.2
+    held = compute_features(f1, f0, background=f0)                       # the background holds the body
+    clean = compute_features(f1, f0, background=r.background)
+    still = still_body(m, cam, x0, compute_features(f0, background=f0).foreground)
+    sil = still_body(m, cam, x0, torch.zeros(240, 320))                  # the whole silhouette
+    assert still.shape == (240, 320) and 1000 < int(sil.sum())
+    assert not bool((still & ~sil).any()) and int(still.sum()) > 0.9 * int(sil.sum())
+    assert not bool(still_body(m, cam, x0, compute_features(f0, background=r.background).foreground).sum() > 0.1 * sil.sum())
+    conf = lambda f, xp: float(Objective(m, cam, f, x_prev=xp[None]).flow_conf.sum())   # noqa: E731
+    plain = conf(compute_features(f1, f0), x0)
+    assert conf(held, x0) < 0.1 * plain                                   # gated off: the map says background
+    assert conf(held.with_still(still), x0) > 0.8 * plain                 # given back
+    assert conf(clean.with_still(still), aside) < 0.05 * conf(compute_features(f1, f0), aside)
+    assert held.with_still(None) is held
+
+
+def test_auto_background_only_for_a_still_camera(tmp_path):
+    """``--background auto``: the median of the frames where the camera stands still (a body moving
+    over a fixed background), none where it pans (the whole background shifting by 3 px a frame,
+    measured by ``camera_motion``) or where there are too few frames to take a median over."""
+    from torchtrack.data.sequence import Sequence
+    from torchtrack.track.run import BACKGROUND_MIN_FRAMES, camera_motion, scene_background
+    rng = np.random.default_rng(4)
+    wide = cv2.GaussianBlur(rng.integers(0, 255, (120, 260, 3)).astype(np.uint8), (0, 0), 2.0)
+    blob = np.full((30, 20, 3), 20, np.uint8)
+    for label, pan in (("still", 0), ("pan", 3)):
+        d = tmp_path / label / "frames"
+        d.mkdir(parents=True)
+        for i in range(12):
+            f = wide[:, pan * i:pan * i + 160].copy()
+            f[40:70, 10 + 10 * i:30 + 10 * i] = blob
+            cv2.imwrite(str(d / f"{i:04d}.png"), f)
+        Camera.default(160, 120).save(tmp_path / label / "camera.json")
+    still, pan = Sequence(tmp_path / "still"), Sequence(tmp_path / "pan")
+    assert camera_motion(list(still.frames())) < 0.2 and 2.0 < camera_motion(list(pan.frames())) < 4.0
+    bg, used = scene_background(still, range(12), "auto")
+    assert used == "auto: median" and np.abs(bg.astype(float) - wide[:, :160]).mean() < 2.0
+    assert scene_background(pan, range(12), "auto")[0] is None
+    assert "camera moves" in scene_background(pan, range(12), "auto")[1]
+    assert scene_background(pan, range(12), "median")[1] == "median"          # asked for: taken anyway
+    few = range(BACKGROUND_MIN_FRAMES - 1)
+    assert scene_background(still, few, "auto") == (None, f"auto: none ({len(few)} frames, fewer than 10)")
+    assert scene_background(still, range(12), None) == (None, None)

@@ -442,9 +442,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "else the preset's own)")
     p.add_argument("--dynamics", type=float, default=None,
                    help="sigma (metric units) of a prior around each predicted pose (default 1; 0: none, the paper)")
-    p.add_argument("--background", default=None, metavar="median|FILE",
+    p.add_argument("--background", default=None, metavar="auto|median|none|FILE",
                    help="the empty scene, for foreground maps of each frame: 'median' (the per-pixel median of "
-                        "the tracked frames: a static camera) or an image file of the frames' size; the flow term "
+                        "the tracked frames: a static camera), 'auto' (that median if the camera is still and there "
+                        "are 10 frames or more, else none) or an image file of the frames' size; the flow term "
                         "then ignores nodes whose previous image point lay on the background (default: none, the paper)")
     p.add_argument("--foreground-edges", action="store_true",
                    help="with --background: edges on the outline of the foreground weigh as motion boundaries")

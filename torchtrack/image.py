@@ -12,7 +12,7 @@ sub-pixel image points, batched.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import cv2
@@ -171,6 +171,21 @@ class FrameFeatures:
             if all(getattr(self, n) is not None for n in names):
                 self.stack(names)
         return self
+
+    def with_still(self, still: torch.Tensor | None) -> "FrameFeatures":
+        """These features with ``foreground_prev`` set to 1 where ``still`` (H, W) bool: pixels where
+        the foreground map cannot tell the background from a body that stood still while the
+        background was taken (``still_body``), so that the flow term keeps its nodes there. The
+        maps are shared, not copied; a copy is returned (None, or no foreground: self)."""
+        if still is None or self.foreground_prev is None:
+            return self
+        fgp = torch.where(still.to(self.foreground_prev.device), torch.ones_like(self.foreground_prev),
+                          self.foreground_prev)
+        stacks = {k: v for k, v in self._stacks.items() if k != self.FOREGROUND_PREV}
+        out = replace(self, foreground_prev=fgp, _stacks=stacks)
+        if self.FOREGROUND_PREV in self._stacks:
+            out.stack(self.FOREGROUND_PREV)
+        return out
 
     def flow_consistency(self, uv_prev: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Where previous-frame points uv_prev (..., 2) move, and how reliably.

@@ -109,6 +109,10 @@ MAX_SIZE = 0
 PIPELINE_NODES = 5000
 # the most frames ``track --background median`` takes its per-pixel median over (evenly spaced)
 BACKGROUND_FRAMES = 48
+# ``--background auto``: the fewest frames a median is taken over, and the median pixel flow (px a
+# frame) under which the camera counts as still
+BACKGROUND_MIN_FRAMES = 10
+STILL_CAMERA_PX = 0.5
 
 # σ (metric units: 0.1 rad, 5 cm of root) of the Gaussian prior around each hypothesis' predicted
 # pose while it is optimised (``MHTConfig.dynamics``; 0 is the paper). Session 8, every sequence
@@ -229,7 +233,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     0, the default: track at full size; see ``MAX_SIZE``).
     ``dynamics``: σ (metric units) of a Gaussian prior around each hypothesis' predicted pose while
     it is optimised (mht, single; default ``DYNAMICS`` = 1; 0: none, as the paper).
-    ``background``: ``median`` (the per-pixel median of the tracked frames, ``median_background``)
+    ``background``: ``median`` (the per-pixel median of the tracked frames, ``median_background``),
+    ``auto`` (that median where the camera is still and there are enough frames, ``scene_background``)
     or the path of an image of the empty scene, at the frames' size: each frame gets foreground
     maps against it (``foreground_map``), which the cost reads (``CostConfig.flow_foreground``);
     None (the default): none, as the paper. ``foreground_edges``: with a background, edges on the
@@ -406,7 +411,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     fcfg = FeatureConfig(flow_preset=flow_preset, flow_refinement=flow_refinement, colour_edges=bool(colour_edges),
                          foreground_edges=bool(foreground_edges),
                          fb_relative=FB_RELATIVE if fb_relative is None else fb_relative)
-    scene = scene_background(seq, rng, background, size if work < 1 else None)
+    scene, scene_used = scene_background(seq, rng, background, size if work < 1 else None)
     out = {"model": m.name, "joints": m.joint_names, "frames": [], "joints3d": [], "joints2d": [],
            "parameters": {"names": m.layout.names, "values": []}, "hypotheses": [], "time_per_frame": [],
            "settings": {"method": method, "hypotheses": cfg.hypotheses, "directions": cfg.directions,
@@ -426,7 +431,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "max_size": max_size, "work_size": list(size),
                         "proportions": None if proportions is None else dict(proportions),
                         "size_prior": init_cfg.body_size(m), "aspect_sigma": init_cfg.aspect(m),
-                        "background": background, "flow_foreground": cost.flow_foreground,
+                        "background": background, "background_used": scene_used,
+                        "flow_foreground": cost.flow_foreground,
                         "foreground_edges": bool(foreground_edges)}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
@@ -443,6 +449,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     pool, prev_pool, last, velocity, pool_score = None, None, None, None, None
     lineage = None                                # the previous frame's row each pool row descends from
     pools = []                                    # every frame's optimised pool (unrounded)
+    still = None                                  # (H, W) bool: where the background holds the body (``still_body``)
     deferred = estimate == "lineage"              # the estimate (and its overlay) once every frame is in
     camd = cam_full.to(dtype=m.dtype)             # the output's pixels: the frames' own
     # small pools are dispatch-bound on one core: the next frame's descriptors are then computed in
@@ -482,11 +489,15 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     if not particle:
                         pool = pool[:cfg.hypotheses]
                     out["init"] = info
+                    if feats.foreground is not None:           # the background holds a body that stood still
+                        still = still_body(m, cam, pool[0], feats.foreground)
+                        out["still_pixels"] = int(still.sum())
                     out["init_seconds"] = round(time.perf_counter() - ti, 3)
                     t0 += time.perf_counter() - ti                  # time_per_frame leaves the initialisation out
                     prev_pool = None
                     if particle:
                         tracker.start(pool)
+                feats = feats.with_still(still)
                 # the tracking itself needs no autograd: inference mode skips its per-operation
                 # bookkeeping, which is most of a small pool's cost (see README, Benchmarks)
                 with torch.inference_mode():
@@ -604,16 +615,27 @@ def _prefetch(frames, size, fcfg, background: bool = True, scene: np.ndarray | N
             yield item
 
 
-def scene_background(seq, rng: range, spec: str | None, size: tuple | None = None) -> np.ndarray | None:
+def scene_background(seq, rng: range, spec: str | None, size: tuple | None = None):
     """The image of the empty scene that ``track --background`` names, at the working ``size`` (w, h)
-    (None: the frames' own): None for None or ``none``; ``median``: the per-pixel median of the
-    frames of ``rng`` (at most ``BACKGROUND_FRAMES`` of them, evenly spaced; ``median_background``);
-    otherwise the path of an image file of the frames' size."""
+    (None: the frames' own), and what was used, for the settings: None for None or ``none``;
+    ``median``: the per-pixel median of the frames of ``rng`` (at most ``BACKGROUND_FRAMES`` of
+    them, evenly spaced; ``median_background``); ``auto``: that median where it can be a background
+    (at least ``BACKGROUND_MIN_FRAMES`` frames, and a still camera: the median pixel's flow between
+    consecutive frames, over a few pairs, under ``STILL_CAMERA_PX``), else None; otherwise the path
+    of an image file of the frames' size. Returns (BGR uint8 image or None, str or None)."""
     if spec is None or spec == "none":
-        return None
-    if spec == "median":
+        return None, None
+    if spec in ("median", "auto"):
+        if spec == "auto" and len(rng) < BACKGROUND_MIN_FRAMES:
+            return None, f"auto: none ({len(rng)} frames, fewer than {BACKGROUND_MIN_FRAMES})"
         step = max(1, -(-len(rng) // BACKGROUND_FRAMES))
-        bg = median_background([f for i, f in enumerate(seq.frames(rng.start, rng.stop)) if i % step == 0])
+        frames = [f for i, f in enumerate(seq.frames(rng.start, rng.stop)) if i % step == 0 or i % step == 1]
+        bg = median_background(frames if step == 1 else frames[::2])
+        if spec == "auto":
+            moved = camera_motion(frames)
+            if moved >= STILL_CAMERA_PX:
+                return None, f"auto: none (the camera moves: median flow {moved:.2f} px a frame)"
+        used = spec if spec == "median" else "auto: median"
     else:
         path = Path(spec)
         if not path.is_file():
@@ -624,7 +646,37 @@ def scene_background(seq, rng: range, spec: str | None, size: tuple | None = Non
         W, H = seq.camera.width, seq.camera.height
         if bg.shape[:2] != (H, W):
             raise InputError(f"the background is {bg.shape[1]}x{bg.shape[0]}, the frames {W}x{H}", path)
-    return bg if size is None else cv2.resize(bg, size, interpolation=cv2.INTER_AREA)
+        used = str(spec)
+    return (bg if size is None else cv2.resize(bg, size, interpolation=cv2.INTER_AREA)), used
+
+
+def camera_motion(frames, pairs: int = 6) -> float:
+    """The camera's motion in ``frames`` (a list of images, read in consecutive pairs: frames[2i] and
+    frames[2i + 1]): over up to ``pairs`` such pairs, evenly spaced, the median of the per-pair
+    median pixel flow magnitude (DIS ``ultrafast``, pixels a frame). The person covers less than
+    half of the frame, so the median pixel is background: about 0 for a still camera."""
+    from ..image import _dis, to_grey
+    idx = np.unique(np.linspace(0, max(0, len(frames) // 2 - 1), pairs).round().astype(int))
+    dis = _dis("ultrafast")
+    mags = []
+    for i in idx:
+        if 2 * i + 1 >= len(frames):
+            continue
+        f = dis.calc(to_grey(frames[2 * i]), to_grey(frames[2 * i + 1]), None)
+        mags.append(float(np.median(np.sqrt((f * f).sum(-1)))))
+    return float(np.median(mags)) if mags else 0.0
+
+
+def still_body(model, camera, x: torch.Tensor, foreground: torch.Tensor) -> torch.Tensor:
+    """(H, W) bool: the pixels the body covers in pose x (D,) (its mesh rasterised through
+    ``camera``) where ``foreground`` (H, W), taken against the scene's background, is under ½:
+    a body that stood still while the background was taken (``median_background`` holds it), so
+    that the foreground map there says nothing (``FrameFeatures.with_still``)."""
+    from ..raster import rasterize
+    v, _, faces, _, _ = model.mesh(x[None])
+    uv, z = camera.project(v[0])
+    mask = rasterize(uv, z, faces, camera.width, camera.height).mask
+    return mask.to(foreground.device) & (foreground < 0.5)
 
 
 def _parents(pool: torch.Tensor, optimised: torch.Tensor, layout) -> torch.Tensor:
