@@ -937,8 +937,9 @@ def test_track_cli_aspect_sigma(body_seq, tmp_path, capsys):
 
 
 def test_track_cli_background(body_seq, tmp_path, capsys):
-    """``track --background median|FILE``: recorded in the settings, the median of the frames or the
-    file taken as the empty scene (a file holding the first frame makes the flow term's weights
+    """``track --background auto|median|FILE``: recorded in the settings (the default ``auto``
+    takes no background from two frames), the median of the frames or the file taken as the empty
+    scene (a file holding the first frame makes the flow term's weights
     differ from the median's: the run's costs change); a missing file, an unreadable one or one of
     another size is one clear error naming the file, exit 2, no result."""
     from torchtrack.cli import main
@@ -946,13 +947,14 @@ def test_track_cli_background(body_seq, tmp_path, capsys):
     costs = {}
     scene = tmp_path / "scene.png"
     cv2.imwrite(str(scene), Sequence(body_seq).frame(0))
-    for label, extra in (("none", []), ("median", ["--background", "median"]), ("file", ["--background", str(scene)])):
+    for label, extra in (("default", []), ("median", ["--background", "median"]), ("file", ["--background", str(scene)])):
         out = tmp_path / f"{label}.json"
-        assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--frames", "0:3"] + extra) == 0
+        assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--frames", "0:2"] + extra) == 0
         r = json.loads(out.read_text())
-        assert r["settings"]["background"] == r["settings"]["background_used"] == (extra[1] if extra else None)
+        assert r["settings"]["background"] == (extra[1] if extra else "auto")
+        assert r["settings"]["background_used"] == (extra[1] if extra else "auto: none (2 frames, fewer than 10)")
         costs[label] = r["hypotheses"][-1]["cost"]
-    assert costs["median"] != costs["none"] and costs["file"] != costs["median"]
+    assert costs["median"] != costs["default"] and costs["file"] != costs["median"]
     small = tmp_path / "small.png"
     cv2.imwrite(str(small), np.zeros((10, 12, 3), np.uint8))
     junk = tmp_path / "junk.png"

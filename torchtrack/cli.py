@@ -445,8 +445,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--background", default=None, metavar="auto|median|none|FILE",
                    help="the empty scene, for foreground maps of each frame: 'median' (the per-pixel median of "
                         "the tracked frames: a static camera), 'auto' (that median if the camera is still and there "
-                        "are 10 frames or more, else none) or an image file of the frames' size; the flow term "
-                        "then ignores nodes whose previous image point lay on the background (default: none, the paper)")
+                        "are 10 frames or more, else none), an image file of the frames' size, or 'none' (the paper); "
+                        "the flow term then ignores nodes whose previous image point lay on the background "
+                        "(default: auto)")
     p.add_argument("--foreground-edges", action="store_true",
                    help="with --background: edges on the outline of the foreground weigh as motion boundaries")
     p.add_argument("--colour-edges", action="store_true",

@@ -387,12 +387,12 @@ def foreground_map(image: np.ndarray, background: np.ndarray, sigma: float = 1.5
         h, w = background.shape[:2]
         raise ValueError(f"background is {w}x{h}, the frame {image.shape[1]}x{image.shape[0]}")
     k = _kernel(sigma)
-    a = cv2.GaussianBlur(image, (k, k), sigma).astype(np.float32)
-    b = cv2.GaussianBlur(background, (k, k), sigma).astype(np.float32)
-    d = cv2.absdiff(a, b)
-    if d.ndim == 3:
-        d = d.max(axis=2)
+    d = cv2.absdiff(cv2.GaussianBlur(image, (k, k), sigma), cv2.GaussianBlur(background, (k, k), sigma))
+    if d.ndim == 3:                                  # uint8 throughout: OpenCV's saturating kernels
+        c = cv2.split(d)
+        d = cv2.max(cv2.max(c[0], c[1]), c[2]) if len(c) == 3 else d.max(axis=2)
     tau = max(float(floor), 4.0 * 1.4826 * float(np.median(d[::4, ::4])))
+    d = d.astype(np.float32)
     return cv2.subtract(1.0, cv2.exp(cv2.multiply(d, d, scale=-1.0 / (tau * tau))))
 
 
@@ -408,10 +408,12 @@ def foreground_boundary(foreground: np.ndarray, sigma: float) -> np.ndarray:
 
 
 def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
-                     config: FeatureConfig | None = None, background: np.ndarray | None = None) -> FrameFeatures:
+                     config: FeatureConfig | None = None, background: np.ndarray | None = None,
+                     prev_foreground: torch.Tensor | None = None) -> FrameFeatures:
     """Descriptors of ``image`` (BGR or grey uint8 (H, W[, 3])), with flow from ``prev`` if given,
     and with ``background`` (the empty scene, an image of the frame's size and channels) the
-    foreground maps of this frame and of ``prev`` (``foreground_map``)."""
+    foreground maps of this frame and of ``prev`` (``foreground_map``; ``prev_foreground``: the
+    latter if already made, e.g. the previous frame's ``foreground``)."""
     cfg = config or FeatureConfig()
     maps = flow_maps(image, prev, cfg)
     grey = maps["grey"]
@@ -436,7 +438,8 @@ def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
         fg_np = foreground_map(image, background)
         fg = torch.from_numpy(fg_np).to(**kw)
         if prev is not None:
-            fgp = torch.from_numpy(foreground_map(prev, background)).to(**kw)
+            fgp = prev_foreground if prev_foreground is not None else \
+                torch.from_numpy(foreground_map(prev, background)).to(**kw)
         if cfg.foreground_edges:
             mb = torch.maximum(mb, torch.from_numpy(foreground_boundary(fg_np, cfg.mb_sigma)).to(mb))
     return FrameFeatures(smooth, gx, gy, mag, edge_scale, outlier, mb, ffw, fbw, cfg, foreground=fg,

@@ -13,7 +13,9 @@ write ``result.json`` (and an overlay video).
                                                                  the first frame and for css and the
                                                                  particle filters)
      "time_per_frame": [seconds, initialisation left out], "evaluations_per_frame": [hypotheses costed],
-     "settings": {...}, "init": {...}, "init_seconds": s}
+     "settings": {...}, "init": {...}, "init_seconds": s,
+     "still_pixels": n}                                          with a background: the frame-0 pixels
+                                                                 where it holds the body (``still_body``)
 
 The parameters' root pose is in the gravity-aligned world of ``Camera.gravity_aligned``:
 ``settings["world_rotation"]`` Q maps camera.json's world to it (the identity for a y-down world).
@@ -113,6 +115,9 @@ BACKGROUND_FRAMES = 48
 # frame) under which the camera counts as still
 BACKGROUND_MIN_FRAMES = 10
 STILL_CAMERA_PX = 0.5
+# what ``track`` takes the empty scene from when not told (``--background``; session 22: the median
+# where the camera is still, measured in the README's *Session 22*)
+BACKGROUND_DEFAULT = "auto"
 
 # σ (metric units: 0.1 rad, 5 cm of root) of the Gaussian prior around each hypothesis' predicted
 # pose while it is optimised (``MHTConfig.dynamics``; 0 is the paper). Session 8, every sequence
@@ -234,10 +239,11 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``dynamics``: σ (metric units) of a Gaussian prior around each hypothesis' predicted pose while
     it is optimised (mht, single; default ``DYNAMICS`` = 1; 0: none, as the paper).
     ``background``: ``median`` (the per-pixel median of the tracked frames, ``median_background``),
-    ``auto`` (that median where the camera is still and there are enough frames, ``scene_background``)
-    or the path of an image of the empty scene, at the frames' size: each frame gets foreground
-    maps against it (``foreground_map``), which the cost reads (``CostConfig.flow_foreground``);
-    None (the default): none, as the paper. ``foreground_edges``: with a background, edges on the
+    ``auto`` (that median where the camera is still and there are enough frames, ``scene_background``),
+    the path of an image of the empty scene at the frames' size, or ``none`` (the paper): each
+    frame gets foreground maps against it (``foreground_map``), which the cost reads
+    (``CostConfig.flow_foreground``; a body that stood still at frame 0 keeps its flow there,
+    ``still_body``); None: ``BACKGROUND_DEFAULT`` (``auto``). ``foreground_edges``: with a background, edges on the
     foreground's outline weigh as motion boundaries too (``FeatureConfig.foreground_edges``).
     ``pipeline``: compute the next frame's descriptors in a background thread while this one is
     tracked, torch on one thread meanwhile (default: for pools of at most ``PIPELINE_NODES`` nodes
@@ -411,6 +417,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     fcfg = FeatureConfig(flow_preset=flow_preset, flow_refinement=flow_refinement, colour_edges=bool(colour_edges),
                          foreground_edges=bool(foreground_edges),
                          fb_relative=FB_RELATIVE if fb_relative is None else fb_relative)
+    if background is None:
+        background = BACKGROUND_DEFAULT
     scene, scene_used = scene_background(seq, rng, background, size if work < 1 else None)
     out = {"model": m.name, "joints": m.joint_names, "frames": [], "joints3d": [], "joints2d": [],
            "parameters": {"names": m.layout.names, "values": []}, "hypotheses": [], "time_per_frame": [],
@@ -591,19 +599,20 @@ def _prefetch(frames, size, fcfg, background: bool = True, scene: np.ndarray | N
 
     it = iter(frames)
 
-    def load(prev_img):
+    def load(prev):
         try:
             full = next(it)
         except StopIteration:
             return None
         img = full if size is None else cv2.resize(full, size, interpolation=cv2.INTER_AREA)
-        return full, img, compute_features(img, prev_img, fcfg, background=scene).prepare()
+        prev_img, prev_fg = (None, None) if prev is None else (prev[1], prev[2].foreground)
+        return full, img, compute_features(img, prev_img, fcfg, background=scene, prev_foreground=prev_fg).prepare()
 
     if not background:
         item = load(None)
         while item is not None:
             yield item
-            item = load(item[1])
+            item = load(item)
         return
     with ThreadPoolExecutor(max_workers=1) as pool:
         job = pool.submit(load, None)
@@ -611,13 +620,13 @@ def _prefetch(frames, size, fcfg, background: bool = True, scene: np.ndarray | N
             item = job.result()
             if item is None:
                 return
-            job = pool.submit(load, item[1])
+            job = pool.submit(load, item)
             yield item
 
 
 def scene_background(seq, rng: range, spec: str | None, size: tuple | None = None):
     """The image of the empty scene that ``track --background`` names, at the working ``size`` (w, h)
-    (None: the frames' own), and what was used, for the settings: None for None or ``none``;
+    (None: the frames' own), and what was used, for the settings: none for None or ``none``;
     ``median``: the per-pixel median of the frames of ``rng`` (at most ``BACKGROUND_FRAMES`` of
     them, evenly spaced; ``median_background``); ``auto``: that median where it can be a background
     (at least ``BACKGROUND_MIN_FRAMES`` frames, and a still camera: the median pixel's flow between
