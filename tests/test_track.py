@@ -417,6 +417,8 @@ def test_track_and_evaluate_cli(body_seq, tmp_path):
     assert (res["settings"]["sample_metric"], res["settings"]["min_joint_separation"]) == ("joints", 0.02)  # and pool
     assert (res["settings"]["upright_sigma"], res["settings"]["track_upright_sigma"]) == (BODY_UPRIGHT_SIGMA, 0.0)
     assert (res["settings"]["fb_relative"], res["settings"]["estimate"]) == (0.03, "frame")          # the flow test
+    assert (res["settings"]["background"], res["settings"]["background_used"]) == \
+        ("auto", "auto: none (4 frames, fewer than 10)")                                             # the empty scene
     assert ov.is_file() and ov.stat().st_size > 1000
     r = subprocess.run([sys.executable, "-m", "torchtrack", "evaluate", str(out), str(body_seq / "gt.json"),
                         "--plot", str(tmp_path / "err.png")], capture_output=True, text=True)
@@ -937,8 +939,8 @@ def test_track_cli_aspect_sigma(body_seq, tmp_path, capsys):
 
 
 def test_track_cli_background(body_seq, tmp_path, capsys):
-    """``track --background auto|median|FILE``: recorded in the settings (the default ``auto``
-    takes no background from two frames), the median of the frames or the file taken as the empty
+    """``track --background median|FILE``: recorded in the settings (the default ``auto``:
+    ``test_track_and_evaluate_cli``), the median of the frames or the file taken as the empty
     scene (a file holding the first frame makes the flow term's weights
     differ from the median's: the run's costs change); a missing file, an unreadable one or one of
     another size is one clear error naming the file, exit 2, no result."""
@@ -947,14 +949,13 @@ def test_track_cli_background(body_seq, tmp_path, capsys):
     costs = {}
     scene = tmp_path / "scene.png"
     cv2.imwrite(str(scene), Sequence(body_seq).frame(0))
-    for label, extra in (("default", []), ("median", ["--background", "median"]), ("file", ["--background", str(scene)])):
+    for label, extra in (("median", ["--background", "median"]), ("file", ["--background", str(scene)])):
         out = tmp_path / f"{label}.json"
         assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--frames", "0:2"] + extra) == 0
         r = json.loads(out.read_text())
-        assert r["settings"]["background"] == (extra[1] if extra else "auto")
-        assert r["settings"]["background_used"] == (extra[1] if extra else "auto: none (2 frames, fewer than 10)")
+        assert r["settings"]["background"] == r["settings"]["background_used"] == extra[1]
         costs[label] = r["hypotheses"][-1]["cost"]
-    assert costs["median"] != costs["default"] and costs["file"] != costs["median"]
+    assert costs["file"] != costs["median"]
     small = tmp_path / "small.png"
     cv2.imwrite(str(small), np.zeros((10, 12, 3), np.uint8))
     junk = tmp_path / "junk.png"
