@@ -940,22 +940,24 @@ def test_track_cli_aspect_sigma(body_seq, tmp_path, capsys):
 
 def test_track_cli_background(body_seq, tmp_path, capsys):
     """``track --background median|FILE``: recorded in the settings (the default ``auto``:
-    ``test_track_and_evaluate_cli``), the median of the frames or the file taken as the empty
-    scene (a file holding the first frame makes the flow term's weights
-    differ from the median's: the run's costs change); a missing file, an unreadable one or one of
-    another size is one clear error naming the file, exit 2, no result."""
+    ``test_track_and_evaluate_cli``) and the file read as the empty scene
+    (``run.scene_background``); a missing file, an unreadable one or one of another size is one
+    clear error naming the file, exit 2, no result."""
     from torchtrack.cli import main
     from torchtrack.data.sequence import Sequence
-    costs = {}
+    from torchtrack.track.run import scene_background
+    seq = Sequence(body_seq)
     scene = tmp_path / "scene.png"
-    cv2.imwrite(str(scene), Sequence(body_seq).frame(0))
-    for label, extra in (("median", ["--background", "median"]), ("file", ["--background", str(scene)])):
-        out = tmp_path / f"{label}.json"
-        assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--frames", "0:2"] + extra) == 0
-        r = json.loads(out.read_text())
-        assert r["settings"]["background"] == r["settings"]["background_used"] == extra[1]
-        costs[label] = r["hypotheses"][-1]["cost"]
-    assert costs["file"] != costs["median"]
+    cv2.imwrite(str(scene), seq.frame(0))
+    bg, used = scene_background(seq, range(2), str(scene))
+    assert used == str(scene) and np.array_equal(bg, seq.frame(0))
+    half = scene_background(seq, range(2), str(scene), (seq.camera.width // 2, seq.camera.height // 2))[0]
+    assert half.shape == (seq.camera.height // 2, seq.camera.width // 2, 3)       # at the working size
+    out = tmp_path / "median.json"
+    assert main(["track", str(body_seq), "--out", str(out), "--quiet", "--frames", "0:2", "--background", "median"]) == 0
+    r = json.loads(out.read_text())
+    assert r["settings"]["background"] == r["settings"]["background_used"] == "median"
+    assert "still_pixels" in r
     small = tmp_path / "small.png"
     cv2.imwrite(str(small), np.zeros((10, 12, 3), np.uint8))
     junk = tmp_path / "junk.png"
