@@ -68,3 +68,29 @@ def test_render_named_poses_in_degrees(tmp_path):
     i = saved["names"].index("l_elbow_flex")
     assert abs(saved["poses"][0][i] - 1.5707963) < 1e-5 and saved["poses"][1][i] == 0.0
     assert abs(saved["poses"][0][saved["names"].index("root_tz")] - 3.0) < 1e-9
+
+
+def test_features_writes_the_figure_and_the_foreground(tmp_path, capsys):
+    """``torchtrack features SEQ --frame i --out DIR``: the Fig.-2-like images and one JSON line;
+    with ``--background median`` also the foreground map's picture (the map itself is tested in
+    test_cost.py); a frame out of range and a missing background file are one clear error each,
+    exit 2."""
+    import cv2
+
+    from torchtrack.cli import main
+    seq = tmp_path / "arm"
+    assert main(["render", "--model", "arm", "--out", str(seq), "--width", "160", "--height", "120"]) == 0
+    plain, fg = tmp_path / "plain", tmp_path / "fg"
+    capsys.readouterr()
+    assert main(["features", str(seq), "--frame", "1", "--out", str(plain)]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["flow"] and (plain / "figure2.png").is_file() and not (plain / "foreground.png").exists()
+    assert main(["features", str(seq), "--frame", "1", "--out", str(fg), "--background", "median"]) == 0
+    names = {p.split("/")[-1] for p in json.loads(capsys.readouterr().out)["images"]}
+    assert names >= {"foreground.png", "motion_boundary.png"}
+    assert cv2.imread(str(fg / "foreground.png")).shape[:2] == cv2.imread(str(plain / "original.png")).shape[:2]
+    for argv, match in ((["--frame", "99"], "frame 99 out of range"),
+                        (["--background", str(tmp_path / "none.png")], "no such background image")):
+        assert main(["features", str(seq), "--out", str(tmp_path / "bad"), *argv]) == 2
+        err = capsys.readouterr().err
+        assert match in err and "Traceback" not in err

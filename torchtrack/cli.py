@@ -118,7 +118,11 @@ def _features_of(seq, i, args):
     frames = list(seq.frames(max(0, i - 1), i + 1))
     cfg = FeatureConfig(sigma=args.sigma, flow_preset=args.flow_preset)
     prev = frames[0] if i > 0 else None
-    return frames[-1], compute_features(frames[-1], prev, cfg)
+    scene = None
+    if getattr(args, "background", None):
+        from .track.run import scene_background
+        scene = scene_background(seq, range(len(seq)), args.background)[0]
+    return frames[-1], compute_features(frames[-1], prev, cfg, background=scene)
 
 
 def cmd_features(args) -> int:
@@ -404,6 +408,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("features", help="write images of a frame's descriptors (like the paper's Fig. 2)")
     seq_args(p)
     p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--background", default=None, metavar="auto|median|FILE",
+                   help="also the foreground map against the empty scene (as track's --background; default: none)")
     p.set_defaults(func=cmd_features)
     p = sub.add_parser("cost-slice", help="plot the cost along parameters through a pose (like Figs. 5-6)")
     seq_args(p)

@@ -122,6 +122,8 @@ def feature_images(features, frame: np.ndarray) -> dict:
         out["flow_x"] = label(to_uint8(features.flow_bw[..., 0]), "flow, horizontal")
         out["outlier"] = label(heat(features.outlier, 0, 1), "flow outliers")
     out["motion_boundary"] = label(heat(features.motion_boundary, 0, 1), "motion boundaries")
+    if features.foreground is not None:
+        out["foreground"] = label(heat(features.foreground, 0, 1), "foreground (against the empty scene)")
     return out
 
 
