@@ -756,16 +756,8 @@ def test_flow_term_ignores_previous_points_on_the_background():
     lay on the background gets no flow weight (a previous pose beside the body: its nodes on the
     static background, whose zero flow would hold the pose there), while a previous pose on the
     body keeps its weights; without a background the weights are the flow's own."""
-    from torchtrack.data.synth import Renderer
-    cam = Camera.default(320, 240)
-    r = Renderer("human", cam, seed=3, noise=2.0)
-    m = BodyModel("human")
-    L = m.layout
-    x0 = L.vector({"root_tz": 4.0, "l_elbow_flex": 0.6})
-    x1 = L.vector({"root_tz": 4.0, "root_tx": 0.02, "l_elbow_flex": 0.7})
-    f0, f1 = r.render(x0).image, r.render(x1).image
-    aside = x0.clone()
-    aside[L.index("root_tx")] += 1.2                                   # beside the body, on the background
+    from helpers import body_beside_scene
+    cam, r, m, x0, f0, f1, aside = body_beside_scene(0.02, 0.7)       # aside: beside the body, on the background
     plain = compute_features(f1, f0)
     gated = compute_features(f1, f0, background=r.background)
     assert plain.foreground_prev is None and gated.foreground_prev.shape == (240, 320)

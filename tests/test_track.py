@@ -979,19 +979,11 @@ def test_still_body_keeps_its_flow():
     finds those pixels (inside the body's rasterised silhouette, where the foreground is under ½),
     and ``FrameFeatures.with_still`` gives the flow term its weights back there, while a pose
     beside the body, on the true background, stays gated."""
+    from helpers import body_beside_scene
     from torchtrack.cost import Objective
-    from torchtrack.data.synth import Renderer
     from torchtrack.image import compute_features
     from torchtrack.track.run import still_body
-    cam = Camera.default(320, 240)
-    r = Renderer("human", cam, seed=3, noise=2.0)
-    m = BodyModel("human")
-    L = m.layout
-    x0 = L.vector({"root_tz": 4.0, "l_elbow_flex": 0.6})
-    x1 = L.vector({"root_tz": 4.0, "root_tx": 0.01, "l_elbow_flex": 0.65})
-    f0, f1 = r.render(x0).image, r.render(x1).image
-    aside = x0.clone()
-    aside[L.index("root_tx")] += 1.2
+    cam, r, m, x0, f0, f1, aside = body_beside_scene(0.01, 0.65)
     held = compute_features(f1, f0, background=f0)                       # the background holds the body
     clean = compute_features(f1, f0, background=r.background)
     still = still_body(m, cam, x0, compute_features(f0, background=f0).foreground)

@@ -29,3 +29,15 @@ def read_json(path, what: str = "JSON"):
         raise InputError(f"not valid JSON ({e.msg}, line {e.lineno})", path) from None
     except UnicodeDecodeError:
         raise InputError("not a text file", path) from None
+
+
+def read_image(path, what: str = "image"):
+    """Read a BGR uint8 image file; a missing or undecodable file raises ``InputError`` naming it."""
+    import cv2
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"no such {what}", path)
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise InputError(f"cannot read the {what} (not an image OpenCV decodes)", path)
+    return img

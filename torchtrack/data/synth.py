@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from ..camera import Camera
-from ..errors import InputError
+from ..errors import read_image
 from ..model import BodyModel
 from ..raster import rasterize
 from .sequence import GroundTruth, Init, write_sequence
@@ -35,12 +35,7 @@ def part_colour(name: str) -> tuple[float, float, float]:
 
 def load_background(path, width: int, height: int) -> np.ndarray:
     """Read an image and scale + centre-crop it to cover width × height; BGR uint8."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError("background image not found", path)
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if img is None:
-        raise InputError("cannot read as an image", path)
+    img = read_image(path, "background image")
     h, w = img.shape[:2]
     s = max(width / w, height / h)
     img = cv2.resize(img, (max(width, round(w * s)), max(height, round(h * s))), interpolation=cv2.INTER_AREA)

@@ -34,7 +34,7 @@ import torch
 
 from ..cost import CostConfig
 from ..data.sequence import Sequence
-from ..errors import InputError, read_json
+from ..errors import InputError, read_image, read_json
 from ..image import FeatureConfig, compute_features, median_background
 from ..model import BodyModel
 from ..progress import Progress
@@ -638,7 +638,9 @@ def scene_background(seq, rng: range, spec: str | None, size: tuple | None = Non
         if spec == "auto" and len(rng) < BACKGROUND_MIN_FRAMES:
             return None, f"auto: none ({len(rng)} frames, fewer than {BACKGROUND_MIN_FRAMES})"
         step = max(1, -(-len(rng) // BACKGROUND_FRAMES))
-        frames = [f for i, f in enumerate(seq.frames(rng.start, rng.stop)) if i % step == 0 or i % step == 1]
+        # every step-th frame and the one after it: the first of each pair for the median, the pairs
+        # for ``camera_motion`` (step 1: every frame, in consecutive pairs)
+        frames = [f for i, f in enumerate(seq.frames(rng.start, rng.stop)) if i % step < 2]
         bg = median_background(frames if step == 1 else frames[::2])
         if spec == "auto":
             moved = camera_motion(frames)
@@ -646,15 +648,10 @@ def scene_background(seq, rng: range, spec: str | None, size: tuple | None = Non
                 return None, f"auto: none (the camera moves: median flow {moved:.2f} px a frame)"
         used = spec if spec == "median" else "auto: median"
     else:
-        path = Path(spec)
-        if not path.is_file():
-            raise InputError("no such background image", path)
-        bg = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if bg is None:
-            raise InputError("cannot read the background as an image", path)
+        bg = read_image(spec, "background image")
         W, H = seq.camera.width, seq.camera.height
         if bg.shape[:2] != (H, W):
-            raise InputError(f"the background is {bg.shape[1]}x{bg.shape[0]}, the frames {W}x{H}", path)
+            raise InputError(f"the background is {bg.shape[1]}x{bg.shape[0]}, the frames {W}x{H}", spec)
         used = str(spec)
     return (bg if size is None else cv2.resize(bg, size, interpolation=cv2.INTER_AREA)), used
 
