@@ -2,7 +2,7 @@
 """How far in 3D is the initialisation from the truth? Prints one JSON object.
 
     python scripts/init_check.py --out DIR [--pose-prior 0.3] [--proportion-prior 0.2] [--upright-sigma 0.5]
-                                  [--true-proportions] [--size 0.9]
+                                  [--true-proportions] [--size 0.9] [--pose-robust 2]
                                   [--set ten|heldout|far|...] [--frames 40]
 
 Makes (once, under DIR/seq, as ``scripts/track_set.py`` does) the body sequences of
@@ -31,6 +31,9 @@ def main():
                     help="InitConfig.proportion_prior (relative; default 0.2)")
     ap.add_argument("--upright-sigma", type=float, default=None,
                     help="InitConfig.upright_sigma (rad; default: InitConfig's, 0.5 for a body since session 11)")
+    ap.add_argument("--pose-robust", type=float, default=None,
+                    help="InitConfig.pose_robust: c of the joint angles' Cauchy pull to rest (default: InitConfig's, "
+                         "2 for a body since session 23; 0: quadratic)")
     ap.add_argument("--set", default=None, help="a track_set set (default: the bodies of ten and heldout)")
     ap.add_argument("--frames", type=int, default=40, help="frames of the sequences it makes")
     ap.add_argument("--true-proportions", action="store_true",
@@ -45,7 +48,7 @@ def main():
     from torchtrack.image import compute_features
     from torchtrack.track.initialize import InitConfig, initialize_from_clicks
     cfg = InitConfig(pose_prior=args.pose_prior, proportion_prior=args.proportion_prior, upright_sigma=args.upright_sigma,
-                     size=args.size)
+                     size=args.size, pose_robust=args.pose_robust)
     names = [n for n in (SETS[args.set] if args.set else SETS["ten"] + SETS["heldout"]) if not n.startswith("arm")]
     rows = {}
     for name in names:
@@ -75,7 +78,7 @@ def main():
     mean = {k: round(float(np.mean([r[k] for r in rows.values()])), 2) for k in next(iter(rows.values()))}
     print(json.dumps({"pose_prior": args.pose_prior, "proportion_prior": args.proportion_prior,
                       "upright_sigma": args.upright_sigma, "true_proportions": args.true_proportions,
-                      "size": args.size,
+                      "size": args.size, "pose_robust": args.pose_robust,
                       "sequences": rows, "mean": mean}))
 
 

@@ -288,6 +288,51 @@ def test_ik_2d_upright_prior_reaches_the_fit(human64):
     assert abs(float(tight.x[0, i])) < 0.02 < 0.2 < abs(float(loose.x[0, i]))
 
 
+def test_robust_pose_prior_value_derivatives_and_growth(human64):
+    """``rest_prior(..., pose_robust=c)``: the joint angles' pull ``½ c² log(1 + (θ/σ)²/c²)`` has
+    the gradient of central differences, a Gauss-Newton Hessian diagonal that is the IRLS weight
+    times the quadratic's (positive, the quadratic's at rest), the quadratic's value near rest, and
+    grows only logarithmically: an arm raised sideways (1.5 rad) costs 4.0 units instead of the
+    quadratic's 12.5. ``pose_robust=0`` is the quadratic, to the bit; the proportions' and the upright
+    pulls stay quadratic either way."""
+    from torchtrack.ik import rest_prior
+    m = human64
+    L = m.layout
+    sigma, c = 0.3, 2.0
+    quad = rest_prior(m, sigma, 0.5, proportion_prior=0.2)
+    rob = rest_prior(m, sigma, 0.5, proportion_prior=0.2, pose_robust=c)
+    x = _random_poses(m, 3, 11, spread=0.6)
+    x[:, L.mask("x_i")] *= 1.07
+    f, g, h = rob(x)
+    eps = 1e-6
+    for col in torch.nonzero(L.mask("joint") | L.mask("x_i") | L.mask("root")).squeeze(1)[::3].tolist():
+        xp, xm = x.clone(), x.clone()
+        xp[:, col] += eps
+        xm[:, col] -= eps
+        fd = (rob(xp)[0] - rob(xm)[0]) / (2 * eps)
+        assert torch.allclose(g[:, col], fd, rtol=1e-6, atol=1e-6), L.names[col]
+    jm = L.mask("joint")
+    d = x[:, jm]
+    w = 1 / (1 + (d / sigma) ** 2 / c ** 2)
+    assert torch.allclose(h[:, jm], w / sigma ** 2 + quad(x)[2][:, jm] - 1 / sigma ** 2)
+    assert torch.allclose(h[:, ~jm], quad(x)[2][:, ~jm]) and torch.allclose(g[:, ~jm], quad(x)[1][:, ~jm])
+    # one joint at a time from rest: the quadratic's value near rest, logarithmic growth far from it
+    i = L.index("l_shoulder_abd")
+    x0 = L.vector(batch=1, dtype=m.dtype)
+    base_q, base_r = float(quad(x0)[0]), float(rob(x0)[0])
+    assert base_q == pytest.approx(base_r, abs=1e-12)
+    for theta, expect_q in ((0.01, 0.5 * (0.01 / sigma) ** 2), (1.5, 12.5)):
+        y = x0.clone()
+        y[0, i] = theta
+        q, r = float(quad(y)[0]) - base_q, float(rob(y)[0]) - base_r
+        assert q == pytest.approx(expect_q, rel=1e-9)
+        assert r == pytest.approx(0.5 * c ** 2 * math.log1p((theta / sigma) ** 2 / c ** 2), rel=1e-9)
+    assert 3.9 < r < 4.0 and r < 0.33 * q
+    f0, g0, h0 = rest_prior(m, sigma, 0.5, proportion_prior=0.2, pose_robust=0.0)(x)
+    fq, gq, hq = quad(x)
+    assert torch.equal(f0, fq) and torch.equal(g0, gq) and torch.equal(h0, hq)
+
+
 def test_ik_missing_joints_and_errors(human64):
     m = human64
     x = _random_poses(m, 2, 4, spread=0.4)

@@ -419,6 +419,7 @@ def test_track_and_evaluate_cli(body_seq, tmp_path):
     assert (res["settings"]["fb_relative"], res["settings"]["estimate"]) == (0.03, "frame")          # the flow test
     assert (res["settings"]["background"], res["settings"]["background_used"]) == \
         ("auto", "auto: none (4 frames, fewer than 10)")                                             # the empty scene
+    assert res["settings"]["init_pose_robust"] == 2.0                                                 # a body's robust pose prior
     assert ov.is_file() and ov.stat().st_size > 1000
     r = subprocess.run([sys.executable, "-m", "torchtrack", "evaluate", str(out), str(body_seq / "gt.json"),
                         "--plot", str(tmp_path / "err.png")], capture_output=True, text=True)
@@ -623,6 +624,81 @@ def test_size_prior_sets_the_body_size(tmp_path):
     assert torch.equal(m.layout.default, before)
     assert abs(out[0.9][0] - 1) < 0.04 and abs(out[0.9][1] - 1) < 0.04, out
     assert out[1.0][0] > 1.04 and out[1.0][1] > 1.04 and out[1.0][0] > out[0.9][0] + 0.05, out
+
+
+def _wave_skeleton_frame(shared_data, out):
+    """FAIR's wave_hello clip (arms raised sideways) at frame 200, one frame, rendered as a body that
+    is not the tracker's (``synth --body skeleton``; the truth is the clip's own skeleton)."""
+    bvh = shared_data / "mocap/fair_animated_drawings/wave_hello.bvh"
+    r = subprocess.run([sys.executable, "-m", "torchtrack", "synth", "--bvh", str(bvh), "--out", str(out),
+                        "--frames", "1", "--start", "200", "--azimuth", "20", "--body", "skeleton", "--seed", "2",
+                        "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    from torchtrack.data.sequence import Sequence, load_init
+    seq = Sequence(out)
+    cam = seq.camera.gravity_aligned()[0]
+    m = BodyModel("human")
+    gt = seq.gt()
+    G = torch.tensor(gt.joints3d[0][[gt.joints.index(n) for n in m.joint_names]], dtype=torch.float64)
+    return seq, cam, m, load_init(out / "init.json", m.joint_names, cam), G
+
+
+def _lean_degrees(m, cam, x, G):
+    """Degrees between the pelvis → thorax of the model at x (1, D) and of the true joints G (J, 3)."""
+    p, t = m.joint_names.index("pelvis"), m.joint_names.index("thorax")
+    J = cam.to_camera(m.joints(x[:1])).double()[0]
+    a, b = J[t] - J[p], G[t] - G[p]
+    return math.degrees(math.acos(float((a @ b) / (a.norm() * b.norm()))))
+
+
+def test_robust_pose_prior_keeps_a_foreign_body_with_raised_arms_upright(shared_data, tmp_path, capsys):
+    """Stage 1 of the initialisation (the 2D fit to the clicks from four headings, the body's
+    priors and size) on FAIR's wave_hello, arms raised sideways, as a body that is not the
+    tracker's (``_wave_skeleton_frame``): with the quadratic joint-angle prior (``pose_robust=0``,
+    before session 23) the cheapest way to reproduce the clicks leans the torso back by over 30°
+    (the spine at its extension limit) and lowers the arms; with the robust one (the default,
+    c = 2) the torso stands within 6° of the truth (measured: 37.0° and 4.1°). ``track
+    --init-pose-robust`` rejects a negative or NaN c with one clear error."""
+    from torchtrack.ik import fit_joints_2d
+    from torchtrack.track.initialize import BODY_POSE_ROBUST, BODY_SIZE, InitConfig, click_targets
+    assert InitConfig().robust_pose(BodyModel("human")) == BODY_POSE_ROBUST == 2.0
+    assert InitConfig().robust_pose(BodyModel("arm")) == 0.0
+    assert InitConfig(pose_robust=0.5).robust_pose(BodyModel("arm")) == 0.5
+    seq, cam, m, ini, G = _wave_skeleton_frame(shared_data, tmp_path / "wave")
+    L = m.layout
+    L.default = torch.where(L.mask("x_i"), L.default * BODY_SIZE, L.default)      # as the initialisation
+    names, target = click_targets(m, ini, cam)
+    cfg = InitConfig()
+    pose_prior, proportion_prior = cfg.priors(m)
+    lean = {}
+    for c in (0.0, BODY_POSE_ROBUST):
+        fit = fit_joints_2d(m, cam, target, names, free=L.mask("x_a") | L.mask("x_i"), mirror=True,
+                            pose_prior=pose_prior, proportion_prior=proportion_prior, upright_sigma=cfg.upright(m),
+                            pose_robust=c, restarts=0)
+        lean[c] = _lean_degrees(m, cam, fit.x, G)
+    assert lean[BODY_POSE_ROBUST] < 6.0 < 30.0 < lean[0.0], lean
+    _rejects_bad_values(tmp_path / "wave", tmp_path, capsys, "--init-pose-robust", ("-1", "nan"))
+
+
+@pytest.mark.slow
+def test_robust_pose_prior_through_the_whole_initialisation(shared_data, tmp_path):
+    """The same frame through ``initialize_from_clicks`` (stages 1–3, depth flips; about a minute
+    each here): the first hypothesis's torso within 6° of the truth with the default, over 30°
+    off with ``pose_robust=0``; ``track --init-pose-robust`` reaches it and is recorded."""
+    from torchtrack.image import compute_features
+    from torchtrack.track.initialize import BODY_POSE_ROBUST, InitConfig
+    seq, cam, m, ini, G = _wave_skeleton_frame(shared_data, tmp_path / "wave")
+    feats = compute_features(seq.frame(0))
+    lean = {c: _lean_degrees(m, cam, initialize_from_clicks(m, cam, feats, ini, k=3,
+                                                             config=InitConfig(pose_robust=c))[0], G)
+            for c in (0.0, BODY_POSE_ROBUST)}
+    assert lean[BODY_POSE_ROBUST] < 6.0 < 30.0 < lean[0.0], lean
+    from torchtrack.cli import main
+    out = tmp_path / "r.json"
+    assert main(["track", str(tmp_path / "wave"), "--out", str(out), "--quiet", "--init-pose-robust", "0"]) == 0
+    r = json.loads(out.read_text())
+    assert r["settings"]["init_pose_robust"] == 0.0
+    assert _lean_degrees(m, cam, torch.tensor(r["parameters"]["values"][:1], dtype=m.dtype), G) > 30.0
 
 
 def test_arm_pose_from_body_puts_the_arm_where_the_body_has_it():

@@ -241,6 +241,7 @@ def cmd_track(args) -> int:
                          flow_preset=args.flow_preset, flow_refinement=args.flow_refinement, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps, pose_sigma=args.pose_sigma, k_occ=args.k_occ, sigma_flow=args.sigma_flow, upright_sigma=args.upright_sigma, track_upright_sigma=args.track_upright_sigma, colour_edges=args.colour_edges,
                          proportions=_proportions(args.proportions), proportions_source=args.proportions,
                          pf_start=args.pf_start, max_size=args.max_size, size_prior=args.size_prior, aspect_sigma=args.aspect_sigma,
+                         init_pose_robust=args.init_pose_robust,
                          sample_metric=args.sample_metric, min_joint_separation=args.min_joint_separation,
                          estimate=args.estimate, flow_proposal=args.flow_proposal, fb_relative=args.fb_relative,
                          flow_support=args.flow_support, flow_seen=args.flow_seen, trial_scales=args.trial_scales,
@@ -520,6 +521,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="σ (relative) of the initialisation's prior keeping each part's cross-section aspect "
                         "(depth / width) at the model's default, so that a size the first view cannot see "
                         "follows the one it can (default 0: none)")
+    p.add_argument("--init-pose-robust", type=float, default=None, metavar="C",
+                   help="c of the initialisation's robust (Cauchy) pull of the joint angles to rest: quadratic "
+                        "within about c sigma, logarithmic beyond, so that a pose far from rest (arms raised) "
+                        "is not bent elsewhere to fit the clicks (default 2 for a body, 0 for an arm; "
+                        "0: quadratic)")
     p.add_argument("--proportions", default=None, metavar="FILE",
                    help="JSON object of the subject's known proportions (x_i names of the model -> value, metres "
                         "for lengths; any subset; or such an object under \"proportions\"), held instead of "

@@ -132,7 +132,8 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
                   robust: str = "gaussian", sigma: float = 2.0, prior_weight: float = 1.0,
                   options: OptimOptions | None = None, pose_prior: float | None = None,
                   headings: int = 4, all_starts: bool = False, restarts: int = 16,
-                  proportion_prior: float | None = None, upright_sigma: float | None = None) -> OptimResult:
+                  proportion_prior: float | None = None, upright_sigma: float | None = None,
+                  pose_robust: float = 0.0) -> OptimResult:
     """Fit x so that the model's joints project onto 2D targets (pixels) through ``camera``.
 
     Arguments as ``fit_joints_3d``, with ``target`` (B, J, 2) or (J, 2) pixels and sigma in
@@ -143,7 +144,8 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
     rest pose, which picks the natural one among poses the clicks cannot tell apart; with it the
     proportions x_i are pulled to their defaults with relative σ ``proportion_prior`` (default
     ``PROPORTION_SIGMA``). ``upright_sigma`` (rad): σ of the pull of the root's pitch and roll to
-    upright (``rest_prior``; None: its default).
+    upright (``rest_prior``; None: its default). ``pose_robust`` c > 0: the joint angles' pull is
+    Cauchy rather than quadratic (``rest_prior``).
     ``restarts``: fits from scratch whose worst joint is off by more than 0.05 px are retried from
     random perturbations of their joint angles, root rotation and root position (basin hopping,
     ``_hop``), up to ``HOP_ROUNDS`` rounds with ``restarts``, 2 ×, 3 ×, ... that many, until a
@@ -163,14 +165,14 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
 
     if yaw_starts == 1:
         return _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight, options, pose_prior,
-                       upright_sigma, proportion_prior)
+                       upright_sigma, proportion_prior, pose_robust)
     # the body may face the camera or not: start from four headings, keep the best fit
     L = model.layout
     xs = x0.repeat(yaw_starts, 1)
     for k in range(yaw_starts):
         xs[k * B:(k + 1) * B, L.index("root_yaw")] = k * 2 * math.pi / yaw_starts
     res = _staged(model, idx, lambda w, reps=1: make(w, reps * yaw_starts), wv.repeat(yaw_starts, 1, 1), xs, free,
-                  mirror, robust, sigma, prior_weight, options, pose_prior, upright_sigma, proportion_prior)
+                  mirror, robust, sigma, prior_weight, options, pose_prior, upright_sigma, proportion_prior, pose_robust)
     if all_starts:
         return res
     best = res.cost.view(yaw_starts, B).argmin(0) * B + torch.arange(B, device=res.cost.device)
@@ -179,7 +181,7 @@ def fit_joints_2d(model: BodyModel, camera: Camera, target: torch.Tensor, joint_
     for rnd in range(HOP_ROUNDS):                    # rounds of basin hopping, more restarts each round,
         res, gained = _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prior_weight,
                            options, pose_prior, restarts * (rnd + 1), seed=rnd, proportion_prior=proportion_prior,
-                           upright_sigma=upright_sigma)
+                           upright_sigma=upright_sigma, pose_robust=pose_robust)
         if not gained:                               # until a round helps no fit (noisy clicks: at once)
             break
     return res
@@ -191,7 +193,8 @@ HOP_ROUNDS = 4
 
 def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prior_weight, options, pose_prior,
          restarts: int, tol: float = 0.05, spread: float = 0.35, seed: int = 0,
-         proportion_prior: float | None = None, upright_sigma: float | None = None) -> tuple[OptimResult, bool]:
+         proportion_prior: float | None = None, upright_sigma: float | None = None,
+         pose_robust: float = 0.0) -> tuple[OptimResult, bool]:
     """Basin hopping for the 2D fits that stop in a local minimum (a joint off by more than
     ``tol`` px): ``restarts`` random perturbations of their joint angles and the root's rotation
     (σ = ``spread`` rad for half of them, 2.5 × that for the others) and of the root's position
@@ -222,7 +225,7 @@ def _hop(model, cam, idx, tgt, valid, wv, res, free, mirror, robust, sigma, prio
     x0 = L.clamp(x0 + sp.to(x0)[:, None] * torch.randn(x0.shape, generator=g, dtype=x0.dtype).to(x0.device) * jm)
 
     r2 = _fit(model, _jacobian_2d(model, cam, idx, t, w), x0, free, mirror, robust, sigma, prior_weight, options, pose_prior,
-              upright_sigma, proportion_prior)
+              upright_sigma, proportion_prior, pose_robust)
     e2, k = worst(r2.x, t, v).view(restarts, n).min(0)
     better = e2 < e[bad]
     pick = (k * n + torch.arange(n, device=k.device))[better]
@@ -300,7 +303,7 @@ LIMB_STARTS = {"shoulder": [(0.0, 0.2), (2.6, 0.0), (0.0, 2.6), (1.4, 0.0)],   #
 
 def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight, options,
             pose_prior: float | None = None, upright_sigma: float | None = None,
-            proportion_prior: float | None = None) -> OptimResult:
+            proportion_prior: float | None = None, pose_robust: float = 0.0) -> OptimResult:
     """Three stages: (1) the root and spine on the trunk joints, so the limbs do not twist to make
     up for a wrongly turned body; (2) the limbs, from several starting configurations of each
     shoulder and hip (batched), since a 3-DOF Euler joint started hanging down cannot always reach
@@ -315,7 +318,7 @@ def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight,
     if stage1.any() and (trunk > 0).sum() >= 3:
         j1 = make(wv * trunk[None, :, None])
         x0 = _fit(model, j1, x0, stage1, mirror, robust, sigma, prior_weight, options, pose_prior, upright_sigma,
-                  proportion_prior).x
+                  proportion_prior, pose_robust).x
     limbs = [(side, joint, part) for side in "lr" for joint, part in (("shoulder", ("elbow", "wrist")),
                                                                        ("hip", ("knee", "ankle")))
              if f"{side}_{joint}_flex" in L._index and free[L.index(f"{side}_{joint}_flex")]
@@ -333,7 +336,7 @@ def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight,
         jS = make(wv.repeat(S, 1, 1), S)
         limbs_only = free & ~stage1 if stage1.any() else free               # the trunk stays as stage 1 put it
         xs = _fit(model, jS, starts, limbs_only, mirror, robust, sigma, prior_weight, options, pose_prior,
-                  upright_sigma, proportion_prior).x.view(S, B, -1)
+                  upright_sigma, proportion_prior, pose_robust).x.view(S, B, -1)
         r = jS(xs.reshape(S * B, -1))[0].view(S, B, len(idx), -1).pow(2).sum(-1)   # (S, B, J) residual²
         best = r.sum(-1).argmin(0)                                          # (B,)
         x0 = xs[best, torch.arange(B)].clone()
@@ -347,21 +350,29 @@ def _staged(model, idx, make, wv, x0, free, mirror, robust, sigma, prior_weight,
             x0[:, cols] = xs[k, torch.arange(B)][:, cols]
     j2 = make(wv)
     return _fit(model, j2, x0, free, mirror, robust, sigma, prior_weight, options, pose_prior, upright_sigma,
-                proportion_prior)
+                proportion_prior, pose_robust)
 
 
 PROPORTION_SIGMA = 0.05    # relative σ of the proportions' pull to their defaults, with a pose prior
 
 
 def rest_prior(model: BodyModel, pose_prior: float | None = None, upright_sigma: float | None = None,
-               prior_weight: float = 1.0, dtype=None, device=None, proportion_prior: float | None = None):
+               prior_weight: float = 1.0, dtype=None, device=None, proportion_prior: float | None = None,
+               pose_robust: float = 0.0):
     """The IK fits' prior, ``x (B, D) → (f (B,), ∇f (B, D), diag ∇²f (B, D))``: the layout's soft
     prior box (weight ``prior_weight``), a weak pull of the root's pitch and roll to upright
     (σ ``upright_sigma`` rad; default 5 for a body, 0.3 for an arm's torso), and with
     ``pose_prior`` σ (rad) a pull of the joint angles towards the rest pose and of the proportions
     x_i to their defaults (relative σ ``proportion_prior``, default ``PROPORTION_SIGMA``): among
     poses the clicks cannot tell apart (a limb's depth, a turned body or narrower shoulders) it
-    picks the least extreme."""
+    picks the least extreme.
+
+    ``pose_robust`` c > 0 makes the joint angles' pull robust: ``½ c² log(1 + (θ/σ)²/c²)`` per
+    angle instead of ``½ (θ/σ)²`` (a Cauchy / Lorentzian prior, quadratic within about c σ of
+    rest, logarithmic beyond; its gradient and the Gauss-Newton Hessian carry the IRLS weight
+    1 / (1 + (θ/σ)²/c²)). Arms raised sideways (abduction 1.5 rad: 12.5 units quadratic at
+    σ = 0.3, 4.0 with c = 2) then no longer cost more than a torso leaned back 40° and bent
+    knees, which reproduce the same clicks: README, *Session 23*."""
     L = model.layout
     kw = dict(dtype=dtype or model.dtype, device=device or model.device)
     upright = torch.zeros(L.dim, **kw)                                  # weak: resolves pelvis pitch vs spine
@@ -369,25 +380,35 @@ def rest_prior(model: BodyModel, pose_prior: float | None = None, upright_sigma:
     for n in TILT:                                                      # and hips, which joints cannot see
         upright[L.index(n)] = 1.0 / (upright_sigma or (0.3 if arm else 5.0)) ** 2   # an arm's torso: upright
     centre = torch.zeros(L.dim, **kw)
+    joint = torch.zeros(L.dim, **kw)                                    # the joint angles' precision
     if pose_prior:
-        upright = upright + L.mask("joint").to(upright) / pose_prior ** 2
+        joint = L.mask("joint").to(upright) / pose_prior ** 2
         xi = L.mask("x_i").to(upright)
         d0 = L.default.to(upright)
         ps = PROPORTION_SIGMA if proportion_prior is None else proportion_prior
         upright = upright + xi / (ps * d0.abs().clamp_min(0.02)) ** 2
         centre = centre + xi * d0
+    c2 = float(pose_robust) ** 2
+    if not c2:                                                          # quadratic: one precision
+        upright, joint = upright + joint, torch.zeros_like(joint)
 
     def prior(x):
         f, g, h = L.prior_box(x, prior_weight)
         d = x - centre
-        return f + 0.5 * (upright * d * d).sum(-1), g + upright * d, h + upright
+        f, g, h = f + 0.5 * (upright * d * d).sum(-1), g + upright * d, h + upright
+        if c2:
+            u2 = joint * d * d                                          # (θ/σ)², 0 off the joints
+            w = torch.reciprocal(1.0 + u2 / c2)
+            f = f + 0.5 * c2 * torch.log1p(u2 / c2).sum(-1)
+            g, h = g + w * joint * d, h + w * joint
+        return f, g, h
 
     return prior
 
 
 def _fit(model, jacobian, x0, free, mirror, robust, sigma, prior_weight, options,
          pose_prior: float | None = None, upright_sigma: float | None = None,
-         proportion_prior: float | None = None) -> OptimResult:
+         proportion_prior: float | None = None, pose_robust: float = 0.0) -> OptimResult:
     L = model.layout
     free = free_mask(model, free)
     ties = mirror_ties(model, free) if mirror else torch.zeros(0, 2, dtype=torch.long)
@@ -396,7 +417,7 @@ def _fit(model, jacobian, x0, free, mirror, robust, sigma, prior_weight, options
         free[ties[:, 1]] = False
 
     prior = rest_prior(model, pose_prior, upright_sigma, prior_weight, dtype=x0.dtype, device=x0.device,
-                       proportion_prior=proportion_prior)
+                       proportion_prior=proportion_prior, pose_robust=pose_robust)
     prob = LeastSquares(lambda x: jacobian(x)[0], jacobian, robust=robust, sigma=sigma, prior=prior, ties=ties,
                         autograd_free=True)
     opt = options or OptimOptions(max_iter=100, gtol=1e-10)

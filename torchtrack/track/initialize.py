@@ -58,6 +58,14 @@ BODY_UPRIGHT_SIGMA = 0.5
 # renders its body at this size (``torchtrack.data.experiments``). README, "Body size".
 BODY_SIZE = 0.9
 
+# c of stage 1's robust (Cauchy) pull of a body's joint angles to rest (``InitConfig.pose_robust``'s
+# default for a body; ``torchtrack.ik.rest_prior``; 0: quadratic, as before session 23). With the
+# quadratic pull at σ = 0.3 rad a pose far from rest costs more than any other way to reproduce
+# its clicks: arms raised sideways (wave, jumping jacks) came out with the torso leaned back 40°
+# at its extension limit and the knees bent. Session 23, frame 0 (scripts/init_check.py): README,
+# *Session 23*.
+BODY_POSE_ROBUST = 2.0
+
 # σ of the initialisation's prior on each part's cross-section aspect (``InitConfig.aspect_sigma``,
 # ``aspect_problem``; 0: none, the paper)
 ASPECT_SIGMA = 0.0
@@ -74,6 +82,9 @@ class InitConfig:
     # mirrored fix its proportions (up to scale), 1 rad and 5 % for an arm, whose three clicks cannot
     pose_prior: float | None = None
     proportion_prior: float | None = None
+    # stage 1's joint-angle pull made robust: c of ``torchtrack.ik.rest_prior``'s Cauchy form (0:
+    # quadratic); None: ``BODY_POSE_ROBUST`` for a body, 0 for an arm
+    pose_robust: float | None = None
     # stage 1's pull of the root's pitch and roll to upright (σ, rad; ``torchtrack.ik.rest_prior``);
     # None: ``BODY_UPRIGHT_SIGMA``; a body's only (an arm's torso is held upright)
     upright_sigma: float | None = None
@@ -105,6 +116,12 @@ class InitConfig:
         pp = self.pose_prior if self.pose_prior is not None else (1.0 if model.is_arm else 0.3)
         ps = self.proportion_prior if self.proportion_prior is not None else (0.05 if model.is_arm else 0.2)
         return pp, ps
+
+    def robust_pose(self, model) -> float:
+        """c of stage 1's robust joint-angle prior for ``model`` (0: quadratic)."""
+        if self.pose_robust is not None:
+            return float(self.pose_robust)
+        return 0.0 if model.is_arm else BODY_POSE_ROBUST
 
     def upright(self, model) -> float | None:
         """σ (rad) of stage 1's pull to upright for a body ``model``; None (``rest_prior``'s
@@ -204,7 +221,8 @@ def euler_yxz(R: torch.Tensor) -> torch.Tensor:
     return torch.stack([torch.atan2(R[:, 0, 2], R[:, 2, 2]), pitch, torch.atan2(R[:, 1, 0], R[:, 1, 1])], -1)
 
 
-def arm_from_body(model, camera, body_clicks: dict, pose_prior: float = 0.3, proportion_prior: float = 0.2):
+def arm_from_body(model, camera, body_clicks: dict, pose_prior: float = 0.3, proportion_prior: float = 0.2,
+                  pose_robust: float = BODY_POSE_ROBUST):
     """A start (1, D) for the arm ``model`` from clicks of the whole body (``body_clicks``: name →
     (u, v), at least three trunk joints and the arm's shoulder): the full body model fitted to them
     (2D IK, four headings, the body's priors) gives the torso's orientation (the thorax frame, in
@@ -214,7 +232,7 @@ def arm_from_body(model, camera, body_clicks: dict, pose_prior: float = 0.3, pro
     names = [n for n in body_clicks if n in body.joint_names]
     t = torch.tensor([body_clicks[n] for n in names], dtype=model.dtype, device=model.device)[None]
     fit = fit_joints_2d(body, camera, t, names, free=("x_a", "x_i"), mirror=True, pose_prior=pose_prior,
-                        proportion_prior=proportion_prior)
+                        proportion_prior=proportion_prior, pose_robust=pose_robust)
     return arm_pose_from_body(model, body, fit.x[:1])
 
 
@@ -313,7 +331,8 @@ def _initialize(model, camera, features, init, k, cfg, cost, body_clicks):
             # the shoulder at the body's depth, on its click's viewing ray, and held: how far along
             # the ray it lies the arm's clicks cannot say (left free, the fit slides it towards the
             # camera, where the arm can point at the camera and keep its angles near rest)
-            xb = on_click_ray(model, cam, arm_from_body(model, cam, clicks), target[0, sh])
+            body_robust = BODY_POSE_ROBUST if cfg.pose_robust is None else float(cfg.pose_robust)
+            xb = on_click_ray(model, cam, arm_from_body(model, cam, clicks, pose_robust=body_robust), target[0, sh])
             if cfg.hold_proportions:        # the given proportions, not the body fit's bone lengths
                 xi = L.mask("x_i").to(xb.device)
                 xb[:, xi] = L.default.to(xb)[xi]
@@ -330,7 +349,7 @@ def _initialize(model, camera, features, init, k, cfg, cost, body_clicks):
         # rarely tell them apart, the image will)
         s1x = fit_joints_2d(model, cam, target, names, free=pose | lengths, mirror=True, all_starts=True,
                             pose_prior=pose_prior, proportion_prior=proportion_prior,
-                            upright_sigma=cfg.upright(model)).x
+                            upright_sigma=cfg.upright(model), pose_robust=cfg.robust_pose(model)).x
     r1 = (cam.project(model.joints(s1x)[:, idx])[0] - target).norm(dim=-1).mean(1)
     best1 = int(torch.argmin(r1))
     # depth flips of each clicked bone of the best stage-1 fit (an arm: of each torso's), refitted
@@ -343,7 +362,7 @@ def _initialize(model, camera, features, init, k, cfg, cost, body_clicks):
             f3 = fit_joints_3d(model, flips, x0=x1.expand(len(flips), -1), free=pose, mirror=False)
             f2 = fit_joints_2d(model, cam, target.expand(len(flips), -1, -1), names, x0=f3.x, free=pose,
                                pose_prior=pose_prior, proportion_prior=proportion_prior,
-                               upright_sigma=cfg.upright(model))
+                               upright_sigma=cfg.upright(model), pose_robust=cfg.robust_pose(model))
             cands.append(f2.x)
     X = torch.cat(cands)
     reproj = (cam.project(model.joints(X)[:, idx])[0] - target).norm(dim=-1).mean(1)

@@ -212,7 +212,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    proportions: dict | None = None, proportions_source=None,
                    size_prior: float | None = None, sigma_flow: float | None = None, aspect_sigma: float | None = None,
                    sample_metric: str | None = None, min_joint_separation: float | None = None,
-                   background: str | None = None, foreground_edges: bool = False) -> dict:
+                   background: str | None = None, foreground_edges: bool = False,
+                   init_pose_robust: float | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -260,6 +261,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``aspect_sigma``: σ (relative) of the initialisation's prior keeping each part's cross-section
     aspect a2 / a1 at the model's default (``InitConfig.aspect_sigma``; default
     ``initialize.ASPECT_SIGMA``; 0: none).
+    ``init_pose_robust``: c of the initialisation's robust (Cauchy) pull of the joint angles to
+    rest (``InitConfig.pose_robust``; default ``initialize.BODY_POSE_ROBUST`` = 2 for a body, 0 for
+    an arm; 0: quadratic, as before session 23).
     ``estimate``: ``frame`` (each frame's least-cost hypothesis, Fig. 4) or ``lineage`` (offline:
     the history of the last frame's least-cost hypothesis, followed back through the pool's
     parents; ``estimate_rows`` and ``estimate_cost`` in the result say which row of each frame's
@@ -315,6 +319,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--upright-sigma", upright_sigma is None or upright_sigma > 0, upright_sigma),
               ("--size-prior", size_prior is None or 0.55 <= size_prior <= 1.45, size_prior),
               ("--aspect-sigma", aspect_sigma is None or aspect_sigma >= 0, aspect_sigma),
+              ("--init-pose-robust", init_pose_robust is None or (math.isfinite(init_pose_robust)
+                                                                  and init_pose_robust >= 0), init_pose_robust),
               ("--track-upright-sigma", track_upright_sigma is None or track_upright_sigma >= 0, track_upright_sigma),
               ("--max-size", isinstance(max_size, int) and max_size >= 0, max_size),
               ("--sample-metric", sample_metric in (None, "layout", "joints"), sample_metric),
@@ -381,7 +387,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     # the initialisation's cost: an arm's takes the tracking k, a body's keeps the defaults (k = 0.1)
     init_cost = CostConfig(k_occ=cost.k_occ) if kind == "arm" else None
     init_cfg = InitConfig(upright_sigma=upright_sigma, hold_proportions=proportions is not None, size=size_prior,
-                          aspect_sigma=aspect_sigma)
+                          aspect_sigma=aspect_sigma, pose_robust=init_pose_robust)
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
                     dynamics=dynamics, memory=memory, jumps=jumps, flow_proposal=flow_proposal,
@@ -439,6 +445,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "max_size": max_size, "work_size": list(size),
                         "proportions": None if proportions is None else dict(proportions),
                         "size_prior": init_cfg.body_size(m), "aspect_sigma": init_cfg.aspect(m),
+                        "init_pose_robust": init_cfg.robust_pose(m),
                         "background": background, "background_used": scene_used,
                         "flow_foreground": cost.flow_foreground,
                         "foreground_edges": bool(foreground_edges)}}
@@ -484,7 +491,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     # one initialisation for every method: the paper's pool size (or more), cut to k
                     k_init = max(cfg.hypotheses, d["hypotheses"])
                     key = (name, k_init, rng.start, None if init_cost is None else init_cost.k_occ, init_cfg.upright(m),
-                           init_cfg.body_size(m), init_cfg.aspect(m),
+                           init_cfg.body_size(m), init_cfg.aspect(m), init_cfg.robust_pose(m),
                            None if proportions is None else tuple(sorted(proportions.items())))
                     if init_cache is not None and key in init_cache:
                         pool, info = init_cache[key]
