@@ -33,7 +33,7 @@ def main():
                     help="InitConfig.upright_sigma (rad; default: InitConfig's, 0.5 for a body since session 11)")
     ap.add_argument("--pose-robust", type=float, default=None,
                     help="InitConfig.pose_robust: c of the joint angles' Cauchy pull to rest (default: InitConfig's, "
-                         "2 for a body since session 23; 0: quadratic)")
+                         "3 for a body since session 23; 0: quadratic)")
     ap.add_argument("--set", default=None, help="a track_set set (default: the bodies of ten and heldout)")
     ap.add_argument("--frames", type=int, default=40, help="frames of the sequences it makes")
     ap.add_argument("--true-proportions", action="store_true",

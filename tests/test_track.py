@@ -419,7 +419,7 @@ def test_track_and_evaluate_cli(body_seq, tmp_path):
     assert (res["settings"]["fb_relative"], res["settings"]["estimate"]) == (0.03, "frame")          # the flow test
     assert (res["settings"]["background"], res["settings"]["background_used"]) == \
         ("auto", "auto: none (4 frames, fewer than 10)")                                             # the empty scene
-    assert res["settings"]["init_pose_robust"] == 2.0                                                 # a body's robust pose prior
+    assert res["settings"]["init_pose_robust"] == 3.0                                                 # a body's robust pose prior
     assert ov.is_file() and ov.stat().st_size > 1000
     r = subprocess.run([sys.executable, "-m", "torchtrack", "evaluate", str(out), str(body_seq / "gt.json"),
                         "--plot", str(tmp_path / "err.png")], capture_output=True, text=True)
@@ -656,12 +656,13 @@ def test_robust_pose_prior_keeps_a_foreign_body_with_raised_arms_upright(shared_
     priors and size) on FAIR's wave_hello, arms raised sideways, as a body that is not the
     tracker's (``_wave_skeleton_frame``): with the quadratic joint-angle prior (``pose_robust=0``,
     before session 23) the cheapest way to reproduce the clicks leans the torso back by over 30°
-    (the spine at its extension limit) and lowers the arms; with the robust one (the default,
-    c = 2) the torso stands within 6° of the truth (measured: 37.0° and 4.1°). ``track
-    --init-pose-robust`` rejects a negative or NaN c with one clear error."""
+    (the spine at its extension limit) and lowers the arms; with the robust one at c = 2 the torso
+    stands within 6° of the truth (measured: 37.0° and 4.1°). (The default, c = 3, chosen because
+    c = 2 takes the proportions test's body over its 5 %, keeps this lean: 34.6°; README, *Session
+    23*.) ``track --init-pose-robust`` rejects a negative or NaN c with one clear error."""
     from torchtrack.ik import fit_joints_2d
     from torchtrack.track.initialize import BODY_POSE_ROBUST, BODY_SIZE, InitConfig, click_targets
-    assert InitConfig().robust_pose(BodyModel("human")) == BODY_POSE_ROBUST == 2.0
+    assert InitConfig().robust_pose(BodyModel("human")) == BODY_POSE_ROBUST == 3.0
     assert InitConfig().robust_pose(BodyModel("arm")) == 0.0
     assert InitConfig(pose_robust=0.5).robust_pose(BodyModel("arm")) == 0.5
     seq, cam, m, ini, G = _wave_skeleton_frame(shared_data, tmp_path / "wave")
@@ -671,28 +672,28 @@ def test_robust_pose_prior_keeps_a_foreign_body_with_raised_arms_upright(shared_
     cfg = InitConfig()
     pose_prior, proportion_prior = cfg.priors(m)
     lean = {}
-    for c in (0.0, BODY_POSE_ROBUST):
+    for c in (0.0, 2.0):
         fit = fit_joints_2d(m, cam, target, names, free=L.mask("x_a") | L.mask("x_i"), mirror=True,
                             pose_prior=pose_prior, proportion_prior=proportion_prior, upright_sigma=cfg.upright(m),
                             pose_robust=c, restarts=0)
         lean[c] = _lean_degrees(m, cam, fit.x, G)
-    assert lean[BODY_POSE_ROBUST] < 6.0 < 30.0 < lean[0.0], lean
+    assert lean[2.0] < 6.0 < 30.0 < lean[0.0], lean
     _rejects_bad_values(tmp_path / "wave", tmp_path, capsys, "--init-pose-robust", ("-1", "nan"))
 
 
 @pytest.mark.slow
 def test_robust_pose_prior_through_the_whole_initialisation(shared_data, tmp_path):
     """The same frame through ``initialize_from_clicks`` (stages 1–3, depth flips; about a minute
-    each here): the first hypothesis's torso within 6° of the truth with the default, over 30°
-    off with ``pose_robust=0``; ``track --init-pose-robust`` reaches it and is recorded."""
+    each here): the first hypothesis's torso within 6° of the truth with c = 2, over 30° off with
+    ``pose_robust=0``; ``track --init-pose-robust`` reaches it and is recorded."""
     from torchtrack.image import compute_features
-    from torchtrack.track.initialize import BODY_POSE_ROBUST, InitConfig
+    from torchtrack.track.initialize import InitConfig
     seq, cam, m, ini, G = _wave_skeleton_frame(shared_data, tmp_path / "wave")
     feats = compute_features(seq.frame(0))
     lean = {c: _lean_degrees(m, cam, initialize_from_clicks(m, cam, feats, ini, k=3,
                                                              config=InitConfig(pose_robust=c))[0], G)
-            for c in (0.0, BODY_POSE_ROBUST)}
-    assert lean[BODY_POSE_ROBUST] < 6.0 < 30.0 < lean[0.0], lean
+            for c in (0.0, 2.0)}
+    assert lean[2.0] < 6.0 < 30.0 < lean[0.0], lean
     from torchtrack.cli import main
     out = tmp_path / "r.json"
     assert main(["track", str(tmp_path / "wave"), "--out", str(out), "--quiet", "--init-pose-robust", "0"]) == 0

@@ -524,7 +524,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--init-pose-robust", type=float, default=None, metavar="C",
                    help="c of the initialisation's robust (Cauchy) pull of the joint angles to rest: quadratic "
                         "within about c sigma, logarithmic beyond, so that a pose far from rest (arms raised) "
-                        "is not bent elsewhere to fit the clicks (default 2 for a body, 0 for an arm; "
+                        "is not bent elsewhere to fit the clicks (default 3 for a body, 0 for an arm; "
                         "0: quadratic)")
     p.add_argument("--proportions", default=None, metavar="FILE",
                    help="JSON object of the subject's known proportions (x_i names of the model -> value, metres "

@@ -60,11 +60,14 @@ BODY_SIZE = 0.9
 
 # c of stage 1's robust (Cauchy) pull of a body's joint angles to rest (``InitConfig.pose_robust``'s
 # default for a body; ``torchtrack.ik.rest_prior``; 0: quadratic, as before session 23). With the
-# quadratic pull at σ = 0.3 rad a pose far from rest costs more than any other way to reproduce
-# its clicks: arms raised sideways (wave, jumping jacks) came out with the torso leaned back 40°
-# at its extension limit and the knees bent. Session 23, frame 0 (scripts/init_check.py): README,
-# *Session 23*.
-BODY_POSE_ROBUST = 2.0
+# quadratic pull at σ = 0.3 rad a pose far from rest costs more than other ways to reproduce its
+# clicks: FAIR's wave (arms raised sideways) as a body not the tracker's came out with the torso
+# leaned back 37° at its extension limit and the knees bent. Session 23 (scripts/init_check.py,
+# frame 0, 35 sequences of four sets): c = 2 fixes that lean (4°) and takes the eight foreign
+# bodies from 106.2 to 82.5 mm, but the proportions test's body (±2 px clicks) then comes out
+# 5.2 % off, over the 5 % asked; c = 3 keeps it at 4.1 % and still takes the foreign bodies to
+# 87.7 mm (the wave's lean stays: 35°). README, *Session 23*.
+BODY_POSE_ROBUST = 3.0
 
 # σ of the initialisation's prior on each part's cross-section aspect (``InitConfig.aspect_sigma``,
 # ``aspect_problem``; 0: none, the paper)

@@ -262,7 +262,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     aspect a2 / a1 at the model's default (``InitConfig.aspect_sigma``; default
     ``initialize.ASPECT_SIGMA``; 0: none).
     ``init_pose_robust``: c of the initialisation's robust (Cauchy) pull of the joint angles to
-    rest (``InitConfig.pose_robust``; default ``initialize.BODY_POSE_ROBUST`` = 2 for a body, 0 for
+    rest (``InitConfig.pose_robust``; default ``initialize.BODY_POSE_ROBUST`` = 3 for a body, 0 for
     an arm; 0: quadratic, as before session 23).
     ``estimate``: ``frame`` (each frame's least-cost hypothesis, Fig. 4) or ``lineage`` (offline:
     the history of the last frame's least-cost hypothesis, followed back through the pool's
