@@ -120,11 +120,12 @@ class InitConfig:
         ps = self.proportion_prior if self.proportion_prior is not None else (0.05 if model.is_arm else 0.2)
         return pp, ps
 
-    def robust_pose(self, model) -> float:
-        """c of stage 1's robust joint-angle prior for ``model`` (0: quadratic)."""
+    def robust_pose(self, model, body_fit: bool = False) -> float:
+        """c of stage 1's robust joint-angle prior for ``model`` (0: quadratic); ``body_fit``: for
+        the full-body fit that places an arm's torso (``arm_from_body``), which takes a body's c."""
         if self.pose_robust is not None:
             return float(self.pose_robust)
-        return 0.0 if model.is_arm else BODY_POSE_ROBUST
+        return 0.0 if model.is_arm and not body_fit else BODY_POSE_ROBUST
 
     def upright(self, model) -> float | None:
         """σ (rad) of stage 1's pull to upright for a body ``model``; None (``rest_prior``'s
@@ -334,8 +335,8 @@ def _initialize(model, camera, features, init, k, cfg, cost, body_clicks):
             # the shoulder at the body's depth, on its click's viewing ray, and held: how far along
             # the ray it lies the arm's clicks cannot say (left free, the fit slides it towards the
             # camera, where the arm can point at the camera and keep its angles near rest)
-            body_robust = BODY_POSE_ROBUST if cfg.pose_robust is None else float(cfg.pose_robust)
-            xb = on_click_ray(model, cam, arm_from_body(model, cam, clicks, pose_robust=body_robust), target[0, sh])
+            xb = on_click_ray(model, cam, arm_from_body(model, cam, clicks, pose_robust=cfg.robust_pose(model, True)),
+                              target[0, sh])
             if cfg.hold_proportions:        # the given proportions, not the body fit's bone lengths
                 xi = L.mask("x_i").to(xb.device)
                 xb[:, xi] = L.default.to(xb)[xi]
