@@ -123,7 +123,12 @@ def lineage_eval(res: dict, seq: Path, gt) -> dict:
     m = BodyModel(res["model"])
     cam = Camera.load(seq / "camera.json").gravity_aligned()[0]          # the world track works in
     lin = {**res, "parameters": dict(res["parameters"])}
-    _lineage_estimate(lin, [torch.tensor(h["x"], dtype=m.dtype) for h in H], m, cam)
+    cal = None
+    if res["settings"].get("joint_offsets"):     # the offsets calibrated on the lineage's first pose, as track does
+        s = res["settings"]
+        clicks = json.loads((seq / "init.json").read_text())["joints2d"]
+        cal = (cam, {k: v for k, v in clicks.items() if k in m.joint_names}, s["offset_floor"], s["max_offset"])
+    _lineage_estimate(lin, [torch.tensor(h["x"], dtype=m.dtype) for h in H], m, cam, cal)
     ev = evaluate(lin, gt)
     return {k: ev[k] for k in ("mpjpe_mm", "error_2d_px", "frames_under_5px")}
 

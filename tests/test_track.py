@@ -420,6 +420,9 @@ def test_track_and_evaluate_cli(body_seq, tmp_path):
     assert (res["settings"]["background"], res["settings"]["background_used"]) == \
         ("auto", "auto: none (4 frames, fewer than 10)")                                             # the empty scene
     assert res["settings"]["init_pose_robust"] == 3.0                                                 # a body's robust pose prior
+    assert (res["settings"]["joint_offsets"], res["settings"]["offset_floor"], res["settings"]["max_offset"]) == \
+        (True, 1.0, 0.1)                                                                           # the joints' offsets
+    assert max(res["joint_offsets"]["after_px"]) <= 1.0 + 1e-3 and len(res["joint_offsets"]["offsets_m"]) == 15
     assert ov.is_file() and ov.stat().st_size > 1000
     r = subprocess.run([sys.executable, "-m", "torchtrack", "evaluate", str(out), str(body_seq / "gt.json"),
                         "--plot", str(tmp_path / "err.png")], capture_output=True, text=True)
@@ -872,12 +875,73 @@ def test_lineage_estimate(body_seq):
     X = torch.tensor([H[t]["x"][i] for t, i in enumerate(rows)], dtype=m.dtype)
     assert np.allclose(b["parameters"]["values"], X.numpy(), atol=1e-4)
     cam = Camera.load(body_seq / "camera.json").gravity_aligned()[0]
-    assert np.allclose(b["joints3d"], cam.to_camera(m.joints(X)).numpy(), atol=1e-3)
+    # the reported joints: the rows' joints with the offsets calibrated on the lineage's first row
+    from torchtrack.track.offsets import fit_joint_offsets, offset_joints
+    clicks = json.loads((body_seq / "init.json").read_text())["joints2d"]
+    o, _ = fit_joint_offsets(m, cam, X[0], clicks)
+    assert np.allclose(b["joint_offsets"]["offsets_m"], o.numpy(), atol=2e-5)
+    assert np.allclose(b["joints3d"], cam.to_camera(offset_joints(m, X, o)).numpy(), atol=1e-3)
     assert b["estimate_cost"] == [H[t]["cost"][i] for t, i in enumerate(rows)]
     with pytest.raises(InputError, match="lineage"):
         track_sequence(body_seq, frames="0:2", method="css", estimate="lineage", progress=False)
     with pytest.raises(InputError, match="--estimate"):
         track_sequence(body_seq, frames="0:2", estimate="best", progress=False)
+
+
+def test_joint_offsets_report_a_body_at_its_own_joints(body_seq, tmp_path, capsys):
+    """A body whose joint centres are not the model's: the body experiment's frames with its
+    ground-truth joints (and the clicks with them) moved 6 cm, in a direction fixed in the part
+    that carries each joint, from where the rendered body's joints are. With ``joint_offsets``
+    (the default) the reported joints follow the moved joints through the sequence; the poses
+    tracked are the same as without; off, the reported joints are the model's."""
+    from torchtrack.data.sequence import load_gt
+    from torchtrack.track.offsets import offset_frames
+    from torchtrack.track.run import track_sequence
+    seq = tmp_path / "seq"
+    shutil.copytree(body_seq, seq)
+    m = BodyModel("human", dtype=torch.float64)
+    cam = Camera.load(seq / "camera.json").gravity_aligned()[0].to(dtype=torch.float64)
+    poses = json.loads((seq / "poses.json").read_text())
+    X = torch.tensor(poses["poses"], dtype=torch.float64)                        # (T, D) the truth
+    g = torch.Generator().manual_seed(5)
+    o = torch.randn(len(m.joint_names), 3, generator=g, dtype=torch.float64)
+    o = 0.06 * o / o.norm(dim=-1, keepdim=True)                                  # in the carriers' frames
+    R = m.frames(X)[offset_frames(m), :, :3, :3].transpose(0, 1)                # (T, J, 3, 3)
+    delta = (R @ o.unsqueeze(-1)).squeeze(-1) @ cam.R.T                         # camera frame, (T, J, 3)
+    gt = json.loads((seq / "gt.json").read_text())
+    order = [gt["joints"].index(n) for n in m.joint_names]
+    j3 = np.asarray(gt["joints3d"])
+    j3[:, order] += delta.numpy()
+    uv = cam.project_camera(torch.tensor(j3))
+    ini = json.loads((seq / "init.json").read_text())
+    for n, c in ini["joints2d"].items():                                       # the clicks' noise kept
+        k = gt["joints"].index(n)
+        ini["joints2d"][n] = (np.asarray(c) - np.asarray(gt["joints2d"][0][k]) + uv[0, k].numpy()).tolist()
+    gt["joints3d"], gt["joints2d"] = j3.tolist(), uv.numpy().tolist()
+    (seq / "gt.json").write_text(json.dumps(gt))
+    (seq / "init.json").write_text(json.dumps(ini))
+    cache = {}
+    on = track_sequence(seq, frames="0:3", iterations=3, progress=False, init_cache=cache)
+    off = track_sequence(seq, frames="0:2", iterations=3, progress=False, init_cache=cache, joint_offsets=False)
+    assert on["settings"]["joint_offsets"] and not off["settings"]["joint_offsets"] and "joint_offsets" not in off
+    assert np.allclose(on["parameters"]["values"][:2], off["parameters"]["values"], atol=1e-9)  # same tracking
+    mo = BodyModel("human")
+    Xo = torch.tensor(off["parameters"]["values"], dtype=mo.dtype)
+    assert np.allclose(off["joints2d"], cam.to(dtype=mo.dtype).project(mo.joints(Xo))[0].numpy(), atol=1e-2)
+    rec = on["joint_offsets"]
+    assert rec["clicked"] == list(ini["joints2d"]) and max(rec["after_px"]) <= 1.0 + 1e-3       # the floor
+    # against the moved truth: the model's joints miss by the offsets (less what the initialisation's
+    # fit to the moved clicks took up), the reported ones by the tracking's error alone
+    truth = load_gt(seq / "gt.json")
+    Xt = torch.tensor(on["parameters"]["values"], dtype=torch.float64)
+    model_uv = cam.project(m.joints(Xt))[0].numpy()
+    e_on = np.linalg.norm(np.asarray(on["joints2d"]) - truth.joints2d[:3][:, order], axis=-1).mean(-1)
+    e_model = np.linalg.norm(model_uv - truth.joints2d[:3][:, order], axis=-1).mean(-1)
+    assert (e_on < e_model - 1.0).all() and e_on[0] < 2.0 and e_model[0] > 3.0, (e_on, e_model)
+    ev_model = evaluate({**on, "joints3d": cam.to_camera(m.joints(Xt)).tolist(), "joints2d": model_uv.tolist()}, truth)
+    assert evaluate(on, truth)["mpjpe_mm"] < ev_model["mpjpe_mm"]
+    _rejects_bad_values(body_seq, tmp_path, capsys, "--offset-floor", ("-1", "nan"))
+    _rejects_bad_values(body_seq, tmp_path, capsys, "--max-offset", ("-0.1", "inf"))
 
 
 def test_arm_root_options(body_seq, tmp_path, capsys):

@@ -241,7 +241,8 @@ def cmd_track(args) -> int:
                          flow_preset=args.flow_preset, flow_refinement=args.flow_refinement, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps, pose_sigma=args.pose_sigma, k_occ=args.k_occ, sigma_flow=args.sigma_flow, upright_sigma=args.upright_sigma, track_upright_sigma=args.track_upright_sigma, colour_edges=args.colour_edges,
                          proportions=_proportions(args.proportions), proportions_source=args.proportions,
                          pf_start=args.pf_start, max_size=args.max_size, size_prior=args.size_prior, aspect_sigma=args.aspect_sigma,
-                         init_pose_robust=args.init_pose_robust,
+                         init_pose_robust=args.init_pose_robust, joint_offsets=args.joint_offsets == "on",
+                         offset_floor=args.offset_floor, max_offset=args.max_offset,
                          sample_metric=args.sample_metric, min_joint_separation=args.min_joint_separation,
                          estimate=args.estimate, flow_proposal=args.flow_proposal, fb_relative=args.fb_relative,
                          flow_support=args.flow_support, flow_seen=args.flow_seen, trial_scales=args.trial_scales,
@@ -526,6 +527,16 @@ def build_parser() -> argparse.ArgumentParser:
                         "within about c sigma, logarithmic beyond, so that a pose far from rest (arms raised) "
                         "is not bent elsewhere to fit the clicks (default 3 for a body, 0 for an arm; "
                         "0: quadratic)")
+    p.add_argument("--joint-offsets", choices=("on", "off"), default="on",
+                   help="on (default): the reported joints carry offsets calibrated on the click frame, each "
+                        "clicked joint of that frame's estimate moved onto its click by a 3D offset fixed in "
+                        "the part that carries it, so that a body whose joint centres sit elsewhere in its "
+                        "silhouette than the model's is reported at its own joints; off: the model's joints")
+    p.add_argument("--offset-floor", type=float, default=None, metavar="PX",
+                   help="click residuals are shrunk by this many pixels before they become offsets "
+                        "(click noise; default 1)")
+    p.add_argument("--max-offset", type=float, default=None, metavar="M",
+                   help="the longest joint offset, metres (default 0.1)")
     p.add_argument("--proportions", default=None, metavar="FILE",
                    help="JSON object of the subject's known proportions (x_i names of the model -> value, metres "
                         "for lengths; any subset; or such an object under \"proportions\"), held instead of "

@@ -134,8 +134,9 @@ BONES = [("pelvis", "thorax"), ("thorax", "head"), ("thorax", "l_shoulder"), ("l
 
 
 def draw_overlay(image: np.ndarray, model, camera, x: torch.Tensor, text: str | None = None,
-                 alpha: float = 0.45) -> np.ndarray:
-    """The model at x (D,) drawn over a BGR frame: translucent parts (z-buffered) and the skeleton."""
+                 alpha: float = 0.45, offsets: torch.Tensor | None = None) -> np.ndarray:
+    """The model at x (D,) drawn over a BGR frame: translucent parts (z-buffered) and the skeleton,
+    its joints moved by ``offsets`` (J, 3) (``track.offsets.offset_joints``; None: the model's own)."""
     from .raster import rasterize
     x = x.reshape(1, -1).to(model.dtype)
     v, n, faces, vpart, _ = model.mesh(x)
@@ -153,7 +154,8 @@ def draw_overlay(image: np.ndarray, model, camera, x: torch.Tensor, text: str | 
     shade = (r.interpolate(f, n[0].float())[..., 2].abs().numpy() * 0.5 + 0.5)[..., None]
     out[mask] = (1 - alpha) * out[mask] + alpha * (col[mask] * shade[mask])
     out = np.clip(out, 0, 255).astype(np.uint8)
-    j = model.joints(x)[0]
+    from .track.offsets import offset_joints
+    j = offset_joints(model, x, offsets)[0]
     ju, _ = cam.project(j)
     pts = {nme: tuple(int(round(c)) for c in p) for nme, p in zip(model.joint_names, ju.tolist())}
     for a, b in BONES:

@@ -40,6 +40,7 @@ from ..model import BodyModel
 from ..progress import Progress
 from .hypotheses import MHTConfig, MultipleHypothesisTracker, carry
 from .initialize import InitConfig, initialize_from_clicks
+from .offsets import fit_joint_offsets, offset_carriers, offset_joints
 from .particles import CovarianceScaledTracker, CSSConfig, ParticleTracker, PFConfig
 
 METHODS = ("mht", "single", "css", "condensation", "apf")
@@ -136,6 +137,14 @@ DYNAMICS = 1.0
 # foreign bodies 146.1 → 143.2 mm, 14.43 → 13.12 px; the body experiment's seeds level.
 FB_RELATIVE = 0.03
 
+# the reported joints' offsets calibrated on the click frame (``track_sequence(joint_offsets=)``,
+# ``offsets.fit_joint_offsets``; session 24): click residuals are shrunk by OFFSET_FLOOR px (click
+# noise) and an offset is at most MAX_OFFSET m. Measured on the foreign set (`python scripts/track_set.py
+# --out DIR --set foreign`): 126.8 -> 125.0 mm, 9.67 -> 7.92 px, 29.1 -> 48.8 % of frames under 5 px
+# (the README's *Session 24*).
+OFFSET_FLOOR = 1.0
+MAX_OFFSET = 0.1
+
 # whether the flow term keeps only the nodes the previous pose showed (``CostConfig.flow_seen``: a
 # node hidden there reads its occluder's flow at its previous image point), per model kind, for
 # tracking; ``CostConfig``'s own default stays the paper's every node. Session 18 (README, *Session
@@ -213,7 +222,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    size_prior: float | None = None, sigma_flow: float | None = None, aspect_sigma: float | None = None,
                    sample_metric: str | None = None, min_joint_separation: float | None = None,
                    background: str | None = None, foreground_edges: bool = False,
-                   init_pose_robust: float | None = None) -> dict:
+                   init_pose_robust: float | None = None, joint_offsets: bool = True,
+                   offset_floor: float | None = None, max_offset: float | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -264,6 +274,14 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``init_pose_robust``: c of the initialisation's robust (Cauchy) pull of the joint angles to
     rest (``InitConfig.pose_robust``; default ``initialize.BODY_POSE_ROBUST`` = 3 for a body, 0 for
     an arm; 0: quadratic, as before session 23).
+    ``joint_offsets``: the reported joints (``joints3d``, ``joints2d``, the overlay's) carry offsets
+    calibrated on the click frame, where each clicked joint of the frame's estimate is moved onto
+    its click by a small 3D offset fixed in the part that carries it
+    (``offsets.fit_joint_offsets``; the result's ``joint_offsets`` holds them); they change the
+    reported joints only, not the poses tracked. ``offset_floor`` (px; default ``OFFSET_FLOOR`` = 1):
+    each click residual is shrunk by this much first (click noise); ``max_offset`` (m; default
+    ``MAX_OFFSET`` = 0.1): the longest offset. False: the model's own joint centres, as before
+    session 24.
     ``estimate``: ``frame`` (each frame's least-cost hypothesis, Fig. 4) or ``lineage`` (offline:
     the history of the last frame's least-cost hypothesis, followed back through the pool's
     parents; ``estimate_rows`` and ``estimate_cost`` in the result say which row of each frame's
@@ -321,6 +339,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--aspect-sigma", aspect_sigma is None or aspect_sigma >= 0, aspect_sigma),
               ("--init-pose-robust", init_pose_robust is None or (math.isfinite(init_pose_robust)
                                                                   and init_pose_robust >= 0), init_pose_robust),
+              ("--offset-floor", offset_floor is None or (math.isfinite(offset_floor) and offset_floor >= 0),
+               offset_floor),
+              ("--max-offset", max_offset is None or (math.isfinite(max_offset) and max_offset >= 0), max_offset),
               ("--track-upright-sigma", track_upright_sigma is None or track_upright_sigma >= 0, track_upright_sigma),
               ("--max-size", isinstance(max_size, int) and max_size >= 0, max_size),
               ("--sample-metric", sample_metric in (None, "layout", "joints"), sample_metric),
@@ -425,6 +446,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                          fb_relative=FB_RELATIVE if fb_relative is None else fb_relative)
     if background is None:
         background = BACKGROUND_DEFAULT
+    offset_floor = OFFSET_FLOOR if offset_floor is None else float(offset_floor)
+    max_offset = MAX_OFFSET if max_offset is None else float(max_offset)
     scene, scene_used = scene_background(seq, rng, background, size if work < 1 else None)
     out = {"model": m.name, "joints": m.joint_names, "frames": [], "joints3d": [], "joints2d": [],
            "parameters": {"names": m.layout.names, "values": []}, "hypotheses": [], "time_per_frame": [],
@@ -446,6 +469,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "proportions": None if proportions is None else dict(proportions),
                         "size_prior": init_cfg.body_size(m), "aspect_sigma": init_cfg.aspect(m),
                         "init_pose_robust": init_cfg.robust_pose(m),
+                        "joint_offsets": bool(joint_offsets), "offset_floor": offset_floor,
+                        "max_offset": max_offset,
                         "background": background, "background_used": scene_used,
                         "flow_foreground": cost.flow_foreground,
                         "foreground_edges": bool(foreground_edges)}}
@@ -464,6 +489,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     pool, prev_pool, last, velocity, pool_score = None, None, None, None, None
     lineage = None                                # the previous frame's row each pool row descends from
     pools = []                                    # every frame's optimised pool (unrounded)
+    offsets = None                                # (J, 3) the reported joints' offsets (``joint_offsets``)
     still = None                                  # (H, W) bool: where the background holds the body (``still_body``)
     deferred = estimate == "lineage"              # the estimate (and its overlay) once every frame is in
     camd = cam_full.to(dtype=m.dtype)             # the output's pixels: the frames' own
@@ -533,7 +559,10 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         pool = m.layout.canonical(r.next_pool)
                         prev_pool = _parents(pool, r.x, m.layout)
                     last = best
-                    j = m.joints(best[None])[0]
+                    if joint_offsets and offsets is None:        # the click frame: calibrate them
+                        offsets, report = fit_joint_offsets(m, cam, best, ini.joints2d, offset_floor, max_offset)
+                        out["joint_offsets"] = _offsets_record(m, offsets, report)
+                    j = offset_joints(m, best[None], offsets)[0]
                     jc = camd.to_camera(j)
                     uv, _ = camd.project(j)
                     out["frames"].append(t)
@@ -548,15 +577,16 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     out["time_per_frame"].append(round(time.perf_counter() - t0, 4))
                     if overlay and not deferred:
                         writer = _overlay_frame(writer, overlay, cam.fps, full, m, camd, best,
-                                                f"frame {t}  cost {float(r.cost[r.best]):.4f}")
+                                                f"frame {t}  cost {float(r.cost[r.best]):.4f}", offsets)
                 bar.update(fps=f"{1.0 / max(out['time_per_frame'][-1], 1e-6):.2f}")
         if deferred and pools:
             with torch.inference_mode():
-                X = _lineage_estimate(out, pools, m, camd)
+                X, offsets = _lineage_estimate(out, pools, m, camd, (cam, ini.joints2d, offset_floor, max_offset)
+                                               if joint_offsets else None)
                 if overlay:
                     for full, x, t, c in zip(seq.frames(rng.start, rng.stop), X, out["frames"], out["estimate_cost"]):
                         writer = _overlay_frame(writer, overlay, cam.fps, full, m, camd, x,
-                                                f"frame {t}  cost {c:.4f}  (lineage)")
+                                                f"frame {t}  cost {c:.4f}  (lineage)", offsets)
     finally:
         if frames_in is not None:
             frames_in.close()                    # (stops the background thread after an error)
@@ -566,33 +596,50 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     return out
 
 
-def _overlay_frame(writer, path, fps, frame, model, camera, x, text):
+def _overlay_frame(writer, path, fps, frame, model, camera, x, text, offsets=None):
     """Draw the model at x (D,) over ``frame`` into the overlay video at ``path`` (opened on the
-    first frame); returns the writer."""
+    first frame), its joints with ``offsets`` (J, 3) (``offsets.offset_joints``); returns the writer."""
     from ..viz import draw_overlay
-    img = draw_overlay(frame, model, camera, x, text)
+    img = draw_overlay(frame, model, camera, x, text, offsets=offsets)
     if writer is None:
         writer = _video_writer(path, fps, img.shape[1], img.shape[0])
     writer.write(img)
     return writer
 
 
-def _lineage_estimate(out: dict, pools: list, model, camera) -> torch.Tensor:
+def _lineage_estimate(out: dict, pools: list, model, camera, calibrate=None):
     """Replace ``out``'s per-frame estimate (joints3d, joints2d, parameters) by the lineage of the
     last frame's least-cost hypothesis (``hypotheses.lineage_rows``, on ``out["hypotheses"]``'s
     costs and parents; ``pools``: each frame's pool (k_t, D)); ``estimate_rows`` says which row of
-    each frame's pool it took, ``estimate_cost`` its cost there. Returns the poses (T, D)."""
+    each frame's pool it took, ``estimate_cost`` its cost there. ``calibrate``: None (the model's
+    joints), or (camera, clicks, floor, max_offset) of ``fit_joint_offsets``, whose offsets are
+    calibrated on the lineage's first pose and carried by its joints (``out["joint_offsets"]``).
+    Returns the poses (T, D) and the offsets (J, 3) or None."""
     from .hypotheses import lineage_rows
     rows = lineage_rows([h["cost"] for h in out["hypotheses"]], [h["parent"] for h in out["hypotheses"]])
     X = torch.stack([p[i] for p, i in zip(pools, rows)])                          # (T, D)
-    j = model.joints(X)
+    offsets = None
+    if calibrate is not None:
+        offsets, report = fit_joint_offsets(model, calibrate[0], X[0], *calibrate[1:])
+        out["joint_offsets"] = _offsets_record(model, offsets, report)
+    j = offset_joints(model, X, offsets)
     uv, _ = camera.project(j)
     out["joints3d"] = camera.to_camera(j).double().numpy().round(5).tolist()
     out["joints2d"] = uv.double().numpy().round(3).tolist()
     out["parameters"]["values"] = X.double().numpy().round(6).tolist()
     out["estimate_rows"] = rows
     out["estimate_cost"] = [h["cost"][i] for h, i in zip(out["hypotheses"], rows)]
-    return X
+    return X, offsets
+
+
+def _offsets_record(model, offsets: torch.Tensor, report: dict) -> dict:
+    """What result.json keeps of the joint offsets: per joint its offset (m, in the frame of the
+    part that carries it), and per clicked joint the click residual before and after (px)."""
+    return {"names": model.joint_names, "offsets_m": offsets.double().numpy().round(5).tolist(),
+            "carriers": [model.joint_names[i] if i >= 0 else "root" for i in offset_carriers(model)],
+            "clicked": report["joints"], "residual_px": [round(v, 3) for v in report["residual_px"]],
+            "after_px": [round(v, 3) for v in report["after_px"]],
+            "length_m": [round(v, 5) for v in report["length_m"]]}
 
 
 def _prefetch(frames, size, fcfg, background: bool = True, scene: np.ndarray | None = None):
