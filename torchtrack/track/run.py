@@ -14,8 +14,12 @@ write ``result.json`` (and an overlay video).
                                                                  particle filters)
      "time_per_frame": [seconds, initialisation left out], "evaluations_per_frame": [hypotheses costed],
      "settings": {...}, "init": {...}, "init_seconds": s,
-     "still_pixels": n}                                          with a background: the frame-0 pixels
+     "still_pixels": n,                                          with a background: the frame-0 pixels
                                                                  where it holds the body (``still_body``)
+     "joint_offsets": {"names", "offsets_m": J x 3, "carriers", "clicked", "residual_px", "after_px",
+                       "length_m"}}                              the offsets the reported joints carry
+                                                                 (``offsets.fit_joint_offsets``; absent
+                                                                 with ``joint_offsets=False``)
 
 The parameters' root pose is in the gravity-aligned world of ``Camera.gravity_aligned``:
 ``settings["world_rotation"]`` Q maps camera.json's world to it (the identity for a y-down world).
