@@ -17,9 +17,10 @@ tracker reports (``joints3d``, ``joints2d``), never the cost or the poses it tra
 
 A click fixes two of an offset's three components; the third, along the viewing ray, is not
 observed and is set to zero (the least-norm offset). Residuals under ``floor`` pixels are taken
-for click noise and shrunk away (a soft threshold: the residual's length minus ``floor``), and an
-offset is at most ``max_offset`` metres long: a larger residual is a pose error of the click frame
-rather than a difference of bodies, and is not carried through the sequence.
+for click noise and shrunk away (a soft threshold: the residual's length minus ``floor``), and a
+longer offset than ``max_offset`` metres is shortened to it: a residual that large is mostly a pose
+error of the click frame rather than a difference of bodies, and is not carried whole through the
+sequence (on the foreign bodies of the README's *Session 24* the longest offset was 6 cm).
 """
 from __future__ import annotations
 
