@@ -144,7 +144,7 @@ FB_RELATIVE = 0.03
 # the reported joints' offsets calibrated on the click frame (``track_sequence(joint_offsets=)``,
 # ``offsets.fit_joint_offsets``; session 24): click residuals are shrunk by OFFSET_FLOOR px (click
 # noise) and an offset is at most MAX_OFFSET m. Measured on the foreign set (`python scripts/track_set.py
-# --out DIR --set foreign`): 126.8 -> 125.0 mm, 9.67 -> 7.92 px, 29.1 -> 48.8 % of frames under 5 px
+# --out DIR --set foreign`): 126.8 -> 125.0 mm, 9.67 -> 7.92 px, 29.1 -> 48.7 % of frames under 5 px
 # (the README's *Session 24*).
 OFFSET_FLOOR = 1.0
 MAX_OFFSET = 0.1
