@@ -773,6 +773,47 @@ def test_flow_term_ignores_previous_points_on_the_background():
     assert torch.equal(off, conf["plain", "aside"])
 
 
+def test_silhouette_mismatch_against_the_rendered_silhouette():
+    """``Objective.silhouette_of``: against the foreground of a frame rendered over a known empty
+    scene, the true pose's mismatch (foreground uncovered plus background covered, per unit of
+    foreground) is the least, a pose with the left arm raised costs more and one moved sideways
+    much more (all of the body uncovered and as much background covered); it follows the z-buffer's coverage exactly; without a
+    background there is no mismatch to score; pixels marked still are left out."""
+    from helpers import body_beside_scene
+
+    from torchtrack.raster import EMPTY_KEY
+    cam, r, m, x0, f0, f1, aside = body_beside_scene(0.0, 0.6)
+    feats = compute_features(f0, None, background=r.background)
+    L = m.layout
+    arm = x0.clone()
+    arm[L.index("l_shoulder_abd")] += 1.2
+    X = torch.stack([x0, arm, aside])
+    obj = Objective(m, cam, feats)
+    ev = obj.evaluate(X, edge_only=True)
+    sil = obj.silhouette_of(ev)
+    assert sil.shape == (3,)
+    # (measured 0.44 / 0.54 / 1.56: at a quarter of 320 x 240 the outline's pixels are much of the
+    # silhouette, and the foreground map is a probability, below 1 inside the body)
+    assert float(sil[0]) < 0.6 and float(sil[1]) > float(sil[0]) + 0.05 and float(sil[2]) > 2.5 * float(sil[0]), sil
+    # by hand: the foreground averaged over each z-buffer pixel against the pixels each pose covers
+    cov = (ev.visibility.zkeys != EMPTY_KEY).float()
+    h, w = cov.shape[1:]
+    fg = torch.from_numpy(cv2.resize(feats.foreground.numpy(), (w, h), interpolation=cv2.INTER_AREA))
+    ref = ((fg * (1 - cov)).sum((1, 2)) + ((1 - fg) * cov).sum((1, 2))) / fg.sum()
+    assert torch.allclose(sil, ref, atol=1e-4)
+    assert Objective(m, cam, compute_features(f0)).silhouette_of(
+        Objective(m, cam, compute_features(f0)).evaluate(X, edge_only=True)) is None
+    # a background that holds the body (the frame itself): its pixels say nothing, and once marked
+    # still (``FrameFeatures.with_still``) covering them no longer counts as covering background
+    from torchtrack.track.run import still_body
+    held = compute_features(f0, None, background=f0)
+    still = still_body(m, cam, x0, held.foreground)
+    plain = Objective(m, cam, held)
+    marked = Objective(m, cam, held.with_still(still))
+    a, b = plain.silhouette_of(plain.evaluate(X, edge_only=True)), marked.silhouette_of(marked.evaluate(X, edge_only=True))
+    assert float(b[0]) < 0.2 * float(a[0]) and float(b[0]) < 0.2 * float(b[2]), (a, b)
+
+
 def test_foreground_edges_mark_a_still_outline():
     """``FeatureConfig.foreground_edges``: a square that does not move has no motion boundary of
     its own, but differs from the empty scene; with the option its outline is marked in the

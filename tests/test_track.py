@@ -423,6 +423,7 @@ def test_track_and_evaluate_cli(body_seq, tmp_path):
     assert (res["settings"]["joint_offsets"], res["settings"]["offset_floor"], res["settings"]["max_offset"]) == \
         (True, 1.0, 0.1)                                                                           # the joints' offsets
     assert max(res["joint_offsets"]["after_px"]) <= 1.0 + 1e-3 and len(res["joint_offsets"]["offsets_m"]) == 15
+    assert res["settings"]["silhouette"] == 0.1                                                        # mht's sample scores
     assert ov.is_file() and ov.stat().st_size > 1000
     r = subprocess.run([sys.executable, "-m", "torchtrack", "evaluate", str(out), str(body_seq / "gt.json"),
                         "--plot", str(tmp_path / "err.png")], capture_output=True, text=True)
@@ -888,12 +889,36 @@ def test_lineage_estimate(body_seq):
         track_sequence(body_seq, frames="0:2", estimate="best", progress=False)
 
 
+def test_mht_silhouette_scores():
+    """``MHTConfig.silhouette`` w: the kept samples' scores are their edge-only costs plus w times
+    their silhouette mismatch (``Objective.silhouette_of``) where the frame has a foreground map,
+    the edge-only costs alone without one."""
+    from helpers import body_beside_scene
+
+    from torchtrack.cost import Objective
+    from torchtrack.image import compute_features
+    from torchtrack.track import MHTConfig, MultipleHypothesisTracker
+    cam, r, m, x0, f0, f1, aside = body_beside_scene(0.02, 0.7)
+    pool = x0.expand(3, -1).clone()
+    for bg in (r.background, None):
+        feats = compute_features(f1, f0, background=bg)
+        res = MultipleHypothesisTracker(m, cam, MHTConfig(hypotheses=3, directions=2, iterations=1, silhouette=0.5)
+                                        ).step(pool.clone(), feats, prev_pool=pool.clone())
+        obj = Objective(m, cam, feats)
+        ev = obj.evaluate(res.next_pool, edge_only=True)
+        sil = obj.silhouette_of(ev)
+        assert (sil is None) == (bg is None)
+        want = ev.cost if sil is None else ev.cost + 0.5 * sil
+        assert torch.allclose(res.next_cost, want, atol=1e-5), (res.next_cost, want)
+
+
 def test_joint_offsets_report_a_body_at_its_own_joints(body_seq, tmp_path, capsys):
     """A body whose joint centres are not the model's: the body experiment's frames with its
     ground-truth joints (and the clicks with them) moved 6 cm, in a direction fixed in the part
     that carries each joint, from where the rendered body's joints are. With ``joint_offsets``
     (the default) the reported joints follow the moved joints through the sequence; the poses
-    tracked are the same as without; off, the reported joints are the model's."""
+    tracked are the same as without; off, the reported joints are the model's. Bad values of
+    ``--offset-floor``, ``--max-offset`` and ``--silhouette`` are one clear error each."""
     from torchtrack.data.sequence import load_gt
     from torchtrack.track.offsets import offset_frames
     from torchtrack.track.run import track_sequence
@@ -942,6 +967,7 @@ def test_joint_offsets_report_a_body_at_its_own_joints(body_seq, tmp_path, capsy
     assert evaluate(on, truth)["mpjpe_mm"] < ev_model["mpjpe_mm"]
     _rejects_bad_values(body_seq, tmp_path, capsys, "--offset-floor", ("-1", "nan"))
     _rejects_bad_values(body_seq, tmp_path, capsys, "--max-offset", ("-0.1", "inf"))
+    _rejects_bad_values(body_seq, tmp_path, capsys, "--silhouette", ("-1", "nan"))
 
 
 def test_arm_root_options(body_seq, tmp_path, capsys):

@@ -117,6 +117,8 @@ class FrameFeatures:
         foreground, foreground_prev: (H, W) or None, the foreground probability in [0, 1] of
             this frame and of the previous one against a background image of the empty scene
             (``foreground_map``; None without a background, or without a previous frame).
+        still: (H, W) bool or None, where the background holds a body that stood still
+            (``with_still``): there the foreground maps cannot tell body from scene.
     """
 
     smooth: torch.Tensor
@@ -131,6 +133,7 @@ class FrameFeatures:
     config: FeatureConfig = field(default_factory=FeatureConfig)
     foreground: torch.Tensor | None = None
     foreground_prev: torch.Tensor | None = None
+    still: torch.Tensor | None = None
     _stacks: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -173,16 +176,19 @@ class FrameFeatures:
         return self
 
     def with_still(self, still: torch.Tensor | None) -> "FrameFeatures":
-        """These features with ``foreground_prev`` set to 1 where ``still`` (H, W) bool: pixels where
-        the foreground map cannot tell the background from a body that stood still while the
-        background was taken (``still_body``), so that the flow term keeps its nodes there. The
+        """These features with ``still`` (H, W) bool kept and ``foreground_prev`` set to 1 there:
+        pixels where the foreground map cannot tell the background from a body that stood still
+        while the background was taken (``still_body``), so that the flow term keeps its nodes
+        there (and the silhouette mismatch, ``Objective.silhouette_of``, leaves them out). The
         maps are shared, not copied; a copy is returned (None, or no foreground: self)."""
-        if still is None or self.foreground_prev is None:
+        if still is None or self.foreground is None:
             return self
+        if self.foreground_prev is None:
+            return replace(self, still=still.to(self.foreground.device))
         fgp = torch.where(still.to(self.foreground_prev.device), torch.ones_like(self.foreground_prev),
                           self.foreground_prev)
         stacks = {k: v for k, v in self._stacks.items() if k != self.FOREGROUND_PREV}
-        out = replace(self, foreground_prev=fgp, _stacks=stacks)
+        out = replace(self, foreground_prev=fgp, still=still.to(self.foreground_prev.device), _stacks=stacks)
         if self.FOREGROUND_PREV in self._stacks:
             out.stack(self.FOREGROUND_PREV)
         return out

@@ -291,6 +291,41 @@ class Objective:
         rel = (s / c.clamp_min(1)) / mean.clamp_min(1e-6)
         return torch.where(c > 0, rel.clamp(max=1.0), torch.ones_like(rel))
 
+    def silhouette_of(self, ev: CostResult) -> torch.Tensor | None:
+        """(B,) silhouette mismatch of an evaluation ``ev`` (beyond the paper; session 24), or None
+        where the frame has no foreground map (no background: ``FrameFeatures.foreground``).
+
+        The pool's z-buffer (``Visibility.zkeys``, (B, h, w) at ``scale`` of the image) says which
+        pixels each hypothesis covers, c ∈ {0, 1}; the frame's foreground probability f, averaged
+        over each z-buffer pixel, which the body should cover. The mismatch is
+        ``(Σ f (1 − c) + Σ (1 − f) c) / Σ f``: the foreground no part covers plus the background
+        the model covers, in units of the foreground's area. It does not vary smoothly with x
+        (coverage is counted in pixels), so it scores samples (``MHTConfig.silhouette``) and is
+        not part of the cost the optimiser descends. A limb the edge term lost (drawn over clutter
+        or along the torso) leaves the person's limb uncovered, which the edges alone do not see.
+        Pixels where the background holds a body that stood still (``FrameFeatures.still``) are
+        left out of both sums."""
+        fg = self.features.foreground
+        keys = ev.visibility.zkeys
+        if fg is None or keys is None:
+            return None
+        from ..raster import EMPTY_KEY
+        h, w = keys.shape[1:]
+        cached = getattr(self, "_fg_low", None)
+        if cached is None or cached[0].shape != (h, w):
+            pool = lambda m: torch.nn.functional.adaptive_avg_pool2d(m[None, None].to(ev.cost.dtype), (h, w))[0, 0]  # noqa: E731
+            still = self.features.still
+            # where the background holds a body that stood still, the map cannot tell: left out
+            known = torch.ones_like(pool(fg)) if still is None else 1 - pool(still.to(fg.dtype))
+            cached = (pool(fg) * known, known)
+            self._fg_low = cached
+        f, known = cached
+        cov = (keys != EMPTY_KEY).to(f.dtype)
+        area = f.sum().clamp_min(1.0)
+        miss = (f * (1 - cov)).sum((1, 2))
+        spill = ((known - f) * cov).sum((1, 2))
+        return (miss + spill) / area
+
     # --------------------------------------------------------------- the cost
     def __call__(self, x: torch.Tensor, edge_only: bool = False) -> torch.Tensor:
         """(B,) cost of the pool x: (B, D)."""

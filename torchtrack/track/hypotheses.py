@@ -77,6 +77,9 @@ class MHTConfig:
                                  # ends when every hypothesis has stopped
     root_dynamics: float = 0.0   # σ (metric units) of the dynamical prior on the root's translation where it
                                  # is tracked (a body; an arm with ``arm_root`` translate or free); 0: ``dynamics``'s
+    silhouette: float = 0.0      # w: the samples' scores add w × the silhouette mismatch (``Objective.silhouette_of``:
+                                 # foreground left uncovered plus background covered) where the frame has a
+                                 # foreground map (0: the edge-only score alone, as the paper)
 
 
 @dataclass
@@ -305,6 +308,10 @@ class MultipleHypothesisTracker:
         samples = torch.maximum(torch.minimum(samples, self.upper), self.lower)
         ev = obj.evaluate(samples, edge_only=True)                    # the optima are its first rows
         scores, support = ev.cost, None
+        if cfg.silhouette > 0:
+            sil = obj.silhouette_of(ev)
+            if sil is not None:
+                scores = scores + cfg.silhouette * sil
         if cfg.flow_support > 0:                 # each optimum's parts' edge support, from the same scoring
             support = obj.support_of(ev)[:x.shape[0]] ** cfg.flow_support
         pts = m.joints(samples) if cfg.min_joint_separation > 0 else None

@@ -149,6 +149,12 @@ FB_RELATIVE = 0.03
 OFFSET_FLOOR = 1.0
 MAX_OFFSET = 0.1
 
+# the weight of the silhouette mismatch in mht's sample scores (``MHTConfig.silhouette``), per model
+# kind (session 24, README *Session 24*: on the foreign bodies 0 / 0.1 / 0.25 gave 7.92 / 6.55 / 7.00 px,
+# on the body experiment's seeds 3.13 / 3.28 / 3.39 px). An arm's model covers the arm alone, not the
+# person's foreground, so it scores without it.
+SILHOUETTE = {"human": 0.1, "arm": 0.0}
+
 # whether the flow term keeps only the nodes the previous pose showed (``CostConfig.flow_seen``: a
 # node hidden there reads its occluder's flow at its previous image point), per model kind, for
 # tracking; ``CostConfig``'s own default stays the paper's every node. Session 18 (README, *Session
@@ -227,7 +233,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    sample_metric: str | None = None, min_joint_separation: float | None = None,
                    background: str | None = None, foreground_edges: bool = False,
                    init_pose_robust: float | None = None, joint_offsets: bool = True,
-                   offset_floor: float | None = None, max_offset: float | None = None) -> dict:
+                   offset_floor: float | None = None, max_offset: float | None = None,
+                   silhouette: float | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -278,6 +285,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``init_pose_robust``: c of the initialisation's robust (Cauchy) pull of the joint angles to
     rest (``InitConfig.pose_robust``; default ``initialize.BODY_POSE_ROBUST`` = 3 for a body, 0 for
     an arm; 0: quadratic, as before session 23).
+    ``silhouette``: the weight of the silhouette mismatch (``Objective.silhouette_of``) in mht's
+    sample scores where the frames have a foreground map (``MHTConfig.silhouette``; default
+    ``SILHOUETTE`` per model kind; 0: the edge-only score, the paper's).
     ``joint_offsets``: the reported joints (``joints3d``, ``joints2d``, the overlay's) carry offsets
     calibrated on the click frame, where each clicked joint of the frame's estimate is moved onto
     its click by a small 3D offset fixed in the part that carries it
@@ -345,6 +355,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                                                                   and init_pose_robust >= 0), init_pose_robust),
               ("--offset-floor", offset_floor is None or (math.isfinite(offset_floor) and offset_floor >= 0),
                offset_floor),
+              ("--silhouette", silhouette is None or (math.isfinite(silhouette) and silhouette >= 0), silhouette),
               ("--max-offset", max_offset is None or (math.isfinite(max_offset) and max_offset >= 0), max_offset),
               ("--track-upright-sigma", track_upright_sigma is None or track_upright_sigma >= 0, track_upright_sigma),
               ("--max-size", isinstance(max_size, int) and max_size >= 0, max_size),
@@ -422,7 +433,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     ftol=float(FTOL[kind] if ftol is None else ftol),
                     sample_metric=sample_metric or SAMPLE_METRIC_DEFAULTS[kind],
                     min_joint_separation=float(JOINT_SEPARATION_DEFAULTS[kind] if min_joint_separation is None
-                                               else min_joint_separation))
+                                               else min_joint_separation),
+                    silhouette=float(SILHOUETTE[kind] if silhouette is None else silhouette))
     if method == "single":
         cfg.hypotheses = 1
     particle = method in ("condensation", "apf")
@@ -468,6 +480,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "ftol": cfg.ftol,
                         "arm_root": arm_root if kind == "arm" else None, "root_dynamics": root_dynamics,
                         "sample_metric": cfg.sample_metric, "min_joint_separation": cfg.min_joint_separation,
+                        "silhouette": cfg.silhouette,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
                         "proportions": None if proportions is None else dict(proportions),
@@ -480,12 +493,12 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "foreground_edges": bool(foreground_edges)}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
-        for key in OPTIMISER_SETTINGS:              # CSS runs its own optimiser settings
+        for key in (*OPTIMISER_SETTINGS, "silhouette"):   # CSS runs its own optimiser settings and scores
             out["settings"].pop(key)
     if particle:
         out["settings"].update(particles=pcfg.particles, layers=layers if method == "apf" else 1,
                                survival=survival, diffusion=diffusion, velocity=0.0, start=pf_start)
-        for key in ("directions", "factor", "sample_metric", "min_joint_separation", "flow_support",
+        for key in ("directions", "factor", "sample_metric", "min_joint_separation", "flow_support", "silhouette",
                     *OPTIMISER_SETTINGS):                         # mht's (and single's) alone
             out["settings"].pop(key)
     out["evaluations_per_frame"] = []
