@@ -19,6 +19,11 @@ the sampled directions are those that move the joints most per unit of cost (a l
 flip) rather than those that move no joint (a hand's flex), and pruning also skips samples whose
 joints lie within ``min_joint_separation`` of a kept hypothesis'.
 
+Beyond the paper (``silhouette``; a body's default in ``torchtrack.track.run``): where the frame
+has a foreground map, step 4's scores add a weight times each sample's silhouette mismatch
+(``Objective.silhouette_of``: the foreground it leaves uncovered plus the background it covers),
+which sees a lost limb that the edges alone miss.
+
 The frame's estimate is the best optimised hypothesis. Beyond the paper (which has no motion
 model), the pool is moved by a constant-velocity prediction before it is optimised
 (``velocity``; 0 turns it off): each hypothesis by the motion of the one it was drawn from
@@ -91,7 +96,7 @@ class FrameResult:
     sigmas: torch.Tensor         # (k, ns) σ_j of the directions sampled
     best: int                    # index of the estimate in x
     next_pool: torch.Tensor      # (k', D)
-    next_cost: torch.Tensor      # (k',) edge-only scores of the kept samples
+    next_cost: torch.Tensor      # (k',) the kept samples' scores (edge-only cost, plus the silhouette's share)
     extra: dict = field(default_factory=dict)
 
 
