@@ -651,19 +651,22 @@ def test_cost_of_a_frame_without_edges_is_finite():
 
 
 def test_contour_of_small_and_large_masks():
-    """``occluding_contour``'s one-gather form (masks up to ``CONTOUR_GATHER`` nodes) and its
-    four-gather form (larger ones) agree with a direct loop over the neighbours."""
+    """``occluding_contour`` (gathered through ``mask_columns``, the transposed mask) agrees with a
+    direct loop over the neighbours, on a tracker's small pool and on a large one, whole and in
+    pieces; ``mask_columns`` is ``mask[:, idx]`` transposed."""
     from torchtrack.cost import visibility as V
     g = torch.Generator().manual_seed(0)
     N = 2000
     nb = torch.randint(0, N, (N, 4), generator=g)
-    front = torch.rand(12, N, generator=g) > 0.4                      # 24 000 nodes: the large form
-    assert front.numel() > V.CONTOUR_GATHER >= front[:2].numel()
+    front = torch.rand(12, N, generator=g) > 0.4
     want = front.clone()
     for b in range(front.shape[0]):
         want[b] = front[b] & ~torch.stack([front[b, nb[:, j]] for j in range(4)]).all(0)
-    assert torch.equal(occluding_contour(front, nb), want)
+    got = occluding_contour(front, nb)
+    assert got.is_contiguous() and torch.equal(got, want)
     assert torch.equal(torch.cat([occluding_contour(front[i:i + 2], nb) for i in range(0, 12, 2)]), want)
+    idx = torch.randint(0, N, (777,), generator=g)
+    assert torch.equal(V.mask_columns(front, idx), front[:, idx].t())
 
 
 def test_linearised_blocks_keep_rho_and_prior_derivatives(scene):

@@ -368,8 +368,9 @@ class Objective:
                 pb = rows.index_select(0, bj)
             else:
                 pb = bj if self.flow_target.shape[0] == B else torch.zeros_like(bj)
-            res = self.flow_target[pb, nj] - uv[bj, nj]                             # (M, 2)
-            wf = cfg.flow_weight * self.flow_conf[pb, nj]
+            pf = pb * N + nj                                                         # rows of the flat pools
+            res = self.flow_target.reshape(-1, 2).index_select(0, pf) - uv.reshape(-1, 2).index_select(0, bj * N + nj)
+            wf = cfg.flow_weight * self.flow_conf.reshape(-1).index_select(0, pf)      # (M, 2), (M,)
             Rf = self.rho_f((res * res).sum(-1), cfg.sigma_flow, cfg.nu, derivatives=linearize)
             q = 0.5 * wf * Rf.rho
             terms["flow"] = x.new_zeros(B).index_add_(0, bj, q) / N

@@ -72,8 +72,12 @@ def back_facing(nodes: torch.Tensor, normals: torch.Tensor, camera_center: torch
     return facing_values(nodes, normals, camera_center) >= 0
 
 
-CONTOUR_GATHER = 20_000     # masks of up to this many nodes: the neighbours in one (B, N, 4) gather
-                            # (faster for a tracker's small pool; four gathers beat it on large ones)
+def mask_columns(mask: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """(Q, B) ``mask[:, idx]`` transposed, for a bool mask (B, N) and indices idx (Q,): gathered
+    along dim 0 of the transposed mask, since on a CPU an index_select of a bool tensor along
+    dim 1 (and the advanced index ``[:, idx]``) takes 1.5× (B = 7) to 5× (B = 1000) as long
+    (session 25)."""
+    return mask.t().contiguous().index_select(0, idx)
 
 
 def occluding_contour(front: torch.Tensor, neighbours: torch.Tensor) -> torch.Tensor:
@@ -82,11 +86,9 @@ def occluding_contour(front: torch.Tensor, neighbours: torch.Tensor) -> torch.Te
     Args:
         front: (B, N) front-facing mask. neighbours: (N, 4) grid neighbours of each node.
     """
-    if front.numel() <= CONTOUR_GATHER:                                  # one gather of all four
-        return front & ~front[:, neighbours].all(-1)
-    back = ~front
-    return front & (back[:, neighbours[:, 0]] | back[:, neighbours[:, 1]] | back[:, neighbours[:, 2]]
-                    | back[:, neighbours[:, 3]])
+    N = front.shape[1]
+    g = mask_columns(front, neighbours.t().reshape(-1))                 # (4N, B): the four neighbours
+    return (front & ~(g[:N] & g[N:2 * N] & g[2 * N:3 * N] & g[3 * N:]).t()).contiguous()
 
 
 def zbuffer_size(width: int, height: int, scale: float) -> tuple[int, int]:
@@ -119,7 +121,9 @@ def _behind_other(keys: torch.Tensor, part: torch.Tensor, depth: torch.Tensor, t
 @fused
 def _faces_touching(front: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
     """(B, F) bool: faces (F, 3) with a vertex in the (B, N) mask ``front``."""
-    return front[:, faces[:, 0]] | front[:, faces[:, 1]] | front[:, faces[:, 2]]
+    F = faces.shape[0]
+    f = mask_columns(front, faces.t().reshape(-1))                      # (3F, B), vertex-major
+    return (f[:F] | f[F:2 * F] | f[2 * F:]).t().contiguous()
 
 
 @fused
@@ -212,7 +216,9 @@ def rim_points(nodes: torch.Tensor, normals: torch.Tensor, uv: torch.Tensor, dep
     s = visibility_.facing                                            # (B, N), < 0: front
     a, bnb = model.rim_edges
     front = s < 0
-    cross = front[:, a] != front[:, bnb]
+    E = a.shape[0]
+    ends = mask_columns(front, torch.cat([a, bnb]))                      # (2E, B)
+    cross = (ends[:E] != ends[E:]).t().contiguous()
     flat = torch.nonzero(cross.view(-1)).squeeze(1)                    # b · E + edge
     bi, ia, ib, fa, fb, t, uvr, dep, part, ok = _rim_crossings(
         flat, a, bnb, s, uv, depth, visibility_.buried, visibility_.zkeys, model.node_part, float(visibility_.scale),

@@ -92,7 +92,7 @@ class TreeKinematics:
         B = q.shape[0]
         F = self.n_frames
         if self.has_joints:
-            th = q[:, self.jidx].transpose(0, 1)[..., None, None]         # (F, B, 1, 1)
+            th = q.index_select(1, self.jidx).transpose(0, 1)[..., None, None]   # (F, B, 1, 1)
             R = self.SR.unsqueeze(1) + torch.sin(th) * self.SK.unsqueeze(1) + torch.rsub(torch.cos(th), 1) * self.SK2.unsqueeze(1)
             t = self.St.unsqueeze(1) + th[..., 0] * self.Sa.unsqueeze(1)   # (F, B, 3)
         else:
@@ -431,11 +431,11 @@ class BodyModel:
     def frames(self, x: torch.Tensor) -> torch.Tensor:
         """All chain frames, (F, B, 4, 4), for x: (B, D)."""
         self._check_kind(x)
-        return self._fk(x[:, self._pk_cols])
+        return self._fk(x.index_select(1, self._pk_cols))
 
     def _shape_params(self, x: torch.Tensor) -> torch.Tensor:
         """(B, P, 9) superquadric parameters of every part, bending angle mirrored on the left."""
-        sp = x[:, self._shape_cols]
+        sp = x.index_select(1, self._shape_cols.reshape(-1)).view(x.shape[0], *self._shape_cols.shape)
         alpha = self._alpha_off + self._alpha_sign * sp[..., 8]
         return torch.cat([sp[..., :8], alpha.unsqueeze(-1)], dim=-1)
 
@@ -598,7 +598,8 @@ class BodyModel:
         nodes = state.nodes
         if B * self._range_node.numel() <= self.RIGID_GATHER:            # a small pool: one gather
             ro = self._range_other
-            u = (nodes[:, self._range_node].unsqueeze(-2) @ Rs[:, ro]).squeeze(-2) + offs[:, ro]
+            u = ((nodes.index_select(1, self._range_node).unsqueeze(-2) @ Rs.index_select(1, ro)).squeeze(-2)
+                 + offs.index_select(1, ro))
         else:                                                             # (B, Qr, 3) scaled canonical
             u = x.new_empty(B, self._range_node.numel(), 3)
             for lo, hi, o, s in self._bury_ranges:
@@ -714,12 +715,13 @@ class BodyModel:
             S = st.spatial[id(plan)] = Sk.reshape(-1, 6, Sk.shape[-1])                       # (B P, 6, k)
         part = self.node_part[node]
         R = node.shape[0]
-        origin = st.part_poses[batch, part, :3, 3]                                     # (R, 3)
+        P = len(self.part_slices)
+        origin = st.part_poses[..., :3, 3].reshape(-1, 3).index_select(0, batch * P + part)   # (R, 3)
         if node_b is not None:                                      # both ends in one pass
             bb, nn, origin = batch.repeat(2), torch.cat([node, node_b]), origin.repeat(2, 1)
         else:
             bb, nn = batch, node
-        X = st.nodes[bb, nn]
+        X = st.nodes.reshape(-1, 3).index_select(0, bb * st.nodes.shape[1] + nn)
         A = camera.project_jacobian(X)                                                 # (R', 2, 3)
         M = torch.cat([A, torch.cross((X - origin).unsqueeze(1).expand_as(A), A, dim=-1)], dim=-1)  # [A, r × A]
         if node_b is not None:
