@@ -2,6 +2,7 @@
 """Benchmarks of the hot operations; prints one JSON object (median milliseconds over repeats).
 
     python scripts/bench.py [--repeats 15] [--only model,render] [--threads 2] [--device cpu] [--compile]
+                            [--keep-memory on|off]
 
 Sections:
   model   forward pass (nodes, normals, joints) and forward + image Jacobian of x_a, human model,
@@ -188,7 +189,11 @@ def main():
     ap.add_argument("--track-frames", type=int, default=16, help="frames per experiment in the track section")
     ap.add_argument("--compile", action="store_true",
                     help="torch.compile the cost's elementwise kernels (torchtrack.fused); compile time not counted")
+    ap.add_argument("--keep-memory", choices=("on", "off"), default="on",
+                    help="keep freed memory mapped (torchtrack.memory; on: as the torchtrack command runs)")
     args = ap.parse_args()
+    from torchtrack.memory import keep_freed_memory
+    kept = keep_freed_memory(args.keep_memory == "on") and args.keep_memory == "on"
     if args.compile:
         from torchtrack import fused
         fused.enable(True)
@@ -196,7 +201,7 @@ def main():
         torch.set_num_threads(args.threads)
     sync = (lambda: torch.cuda.synchronize()) if args.device.startswith("cuda") else (lambda: None)
     res = {"torch": torch.__version__, "device": args.device, "threads": torch.get_num_threads(),
-           "machine": platform.machine(), **cpu_info(), "repeats": args.repeats, "compiled": args.compile}
+           "machine": platform.machine(), **cpu_info(), "repeats": args.repeats, "compiled": args.compile, "keep_memory": kept}
     for name in args.only.split(","):
         res[name] = SECTIONS[name](args, sync)
     print(json.dumps(res))

@@ -643,6 +643,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    from .memory import keep_freed_memory_from_env
+    keep_freed_memory_from_env()        # large pools reuse freed pages (TORCHTRACK_KEEP_MEMORY=0: malloc's defaults)
     if getattr(args, "compile", False):
         from . import fused
         fused.enable(True)
