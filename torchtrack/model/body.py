@@ -715,8 +715,7 @@ class BodyModel:
             S = st.spatial[id(plan)] = Sk.reshape(-1, 6, Sk.shape[-1])                       # (B P, 6, k)
         part = self.node_part[node]
         R = node.shape[0]
-        P = len(self.part_slices)
-        origin = st.part_poses[..., :3, 3].reshape(-1, 3).index_select(0, batch * P + part)   # (R, 3)
+        origin = st.part_poses[..., :3, 3].reshape(-1, 3).index_select(0, batch * st.part_poses.shape[1] + part)  # (R, 3)
         if node_b is not None:                                      # both ends in one pass
             bb, nn, origin = batch.repeat(2), torch.cat([node, node_b]), origin.repeat(2, 1)
         else:
