@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import time
@@ -173,6 +174,10 @@ def cpu_info() -> dict:
                 info["cpu_mhz"] = round(float(v), 1)
     except (OSError, ValueError):
         pass
+    try:                                   # this machine's load when the run started (our own other jobs;
+        info["loadavg_1min"] = round(os.getloadavg()[0], 2)   # a shared host's contention does not show)
+    except (AttributeError, OSError):
+        info["loadavg_1min"] = None
     return info
 
 
