@@ -530,8 +530,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--silhouette", type=float, default=None, metavar="W",
                    help="mht scores its samples with W x the silhouette mismatch too (the foreground no part "
                         "covers plus the background the model covers, against the empty scene of "
-                        "--background) where the frames have a foreground map (default 0: the edge-only "
-                        "score, the paper's)")
+                        "--background) where the frames have a foreground map (default 0.1 for a body, 0 "
+                        "for an arm; 0: the edge-only score, the paper's)")
     p.add_argument("--joint-offsets", choices=("on", "off"), default="on",
                    help="on (default): the reported joints carry offsets calibrated on the click frame, each "
                         "clicked joint of that frame's estimate moved onto its click by a 3D offset fixed in "

@@ -217,6 +217,7 @@ class Objective:
         self._pose_prec = self._pose_mean = None
         self.prev_uv = None
         self.evaluations = 0          # hypotheses evaluated so far (a pool of B counts B), for budgets
+        self._fg_low = None           # the foreground map at the z-buffer's size (``silhouette_of``)
         if x_prev is not None and features.has_flow:
             with torch.no_grad():
                 xp = x_prev.to(**kw)
@@ -311,7 +312,7 @@ class Objective:
             return None
         from ..raster import EMPTY_KEY
         h, w = keys.shape[1:]
-        cached = getattr(self, "_fg_low", None)
+        cached = self._fg_low
         if cached is None or cached[0].shape != (h, w):
             pool = lambda m: torch.nn.functional.adaptive_avg_pool2d(m[None, None].to(ev.cost.dtype), (h, w))[0, 0]  # noqa: E731
             still = self.features.still

@@ -538,9 +538,10 @@ class BodyModel:
             normals[:, s:e] = nloc[:, s:e].expand(B, -1, -1) @ R[:, p]
         return nodes, normals
 
-    def joints(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, J, 3) world joint positions, named ``joint_names`` (kinematics only, no surface)."""
-        T = self.frames(self._check(x))
+    def joints(self, x: torch.Tensor, frames: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, J, 3) world joint positions, named ``joint_names`` (kinematics only, no surface);
+        ``frames`` (F, B, 4, 4): x's ``frames(x)`` if already computed."""
+        T = self.frames(self._check(x)) if frames is None else frames
         return T[self._joint_frame, :, :3, 3].transpose(0, 1)
 
     def mesh(self, x: torch.Tensor):

@@ -53,20 +53,23 @@ def offset_carriers(model) -> list[int]:
 
 def offset_frames(model) -> torch.Tensor:
     """(J,) long: the chain frame (an index into ``model.frames``) whose rotation carries each of
-    the model's joints' offsets (``offset_carriers``)."""
-    jf = model._joint_frame.tolist()
-    root = model.chain.frame_to_idx.get(ROOT_FRAME)
-    out = [jf[c] if c >= 0 else (root if root is not None else jf[i]) for i, c in enumerate(offset_carriers(model))]
-    return torch.tensor(out, dtype=torch.long, device=model.device)
+    the model's joints' offsets (``offset_carriers``); made once per model."""
+    cached = model.__dict__.get("_offset_frames")
+    if cached is None:
+        jf = model._joint_frame.tolist()
+        root = model.chain.frame_to_idx.get(ROOT_FRAME)
+        out = [jf[c] if c >= 0 else (root if root is not None else jf[i]) for i, c in enumerate(offset_carriers(model))]
+        cached = model.__dict__["_offset_frames"] = torch.tensor(out, dtype=torch.long, device=model.device)
+    return cached
 
 
 def offset_joints(model, x: torch.Tensor, offsets: torch.Tensor | None) -> torch.Tensor:
     """(B, J, 3) world joints of poses x (B, D) with ``offsets`` (J, 3), metres in each joint's
     carrier frame (``offset_frames``), added; the model's own joints when ``offsets`` is None."""
-    T = model.frames(x)                                                  # (F, B, 4, 4)
-    j = T[model._joint_frame, :, :3, 3].transpose(0, 1)                  # (B, J, 3)
     if offsets is None:
-        return j
+        return model.joints(x)
+    T = model.frames(x)                                                  # (F, B, 4, 4)
+    j = model.joints(x, frames=T)                                        # (B, J, 3)
     R = T[offset_frames(model), :, :3, :3].transpose(0, 1)               # (B, J, 3, 3)
     return j + (R @ offsets.to(R).unsqueeze(-1)).squeeze(-1)
 
@@ -97,7 +100,7 @@ def fit_joint_offsets(model, camera, x: torch.Tensor, clicks: dict, floor: float
     c = torch.tensor([list(clicks[names[i]]) for i in sel], dtype=dt, device=dev)       # (S, 2)
     cam = camera.to(dtype=dt, device=dev)
     T = model.frames(x[None])
-    P = T[model._joint_frame[idx], 0, :3, 3]                                            # (S, 3) world
+    P = model.joints(x[None], frames=T)[0].index_select(0, idx)                         # (S, 3) world
     R = T[offset_frames(model)[idx], 0, :3, :3]                                         # (S, 3, 3)
     uv0 = cam.project(P[None])[0][0]
     r0 = c - uv0
