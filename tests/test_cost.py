@@ -840,3 +840,105 @@ def test_foreground_edges_mark_a_still_outline():
     assert plain[ring].mean() < 0.1                                     # a still square: no motion boundary
     assert marked[ring].mean() > 0.8 and marked[inside].max() < 0.1 and marked[far].max() < 0.1
     assert np.array_equal(compute_features(f, f, on).motion_boundary.numpy(), plain)
+
+
+# ------------------------------------------------------------- the foreground's outline (session 26)
+def test_outline_search_finds_a_disc_boundary_and_skips_gaps_and_unknown_pixels():
+    """``match_silhouette`` on a foreground disc of radius 40 px: from points on circles of radius
+    r inside and outside it, along the outward radial normal, the outline lies at 40 − r (to a
+    quarter pixel, the map's own blur), weight 1 well inside the window and tapered near its end;
+    with a background ring between the point and the disc's edge (another part's far side) there is
+    no match; nor where the line touches a pixel marked unknown; nor on a line that never leaves the
+    foreground."""
+    from torchtrack.cost.association import match_silhouette
+    W, H, c, R = 200, 160, (100.0, 80.0), 40.0
+    yy, xx = torch.meshgrid(torch.arange(H, dtype=torch.float64), torch.arange(W, dtype=torch.float64), indexing="ij")
+    rr = ((xx - c[0]) ** 2 + (yy - c[1]) ** 2).sqrt()
+    fg = (R - rr + 0.5).clamp(0, 1)                          # a disc with a one-pixel ramp: ½ at r = R
+    known = torch.ones_like(fg)
+    maps = torch.stack([fg, known]).unsqueeze(0)
+    ang = torch.linspace(0, 2 * math.pi, 13, dtype=torch.float64)[:-1]
+    d = torch.stack([ang.cos(), ang.sin()], -1)
+    for r in (30.0, 38.0, 45.0, 52.0):
+        uv = torch.tensor(c, dtype=torch.float64) + r * d
+        sm = match_silhouette(maps, uv, d, (W, H), window=24.0, samples=25)
+        assert torch.allclose(sm.offset, torch.full_like(sm.offset, R - r), atol=0.25), (r, sm.offset)
+        want = 1.0 if abs(R - r) <= 0.6 * 24 else None
+        assert (sm.weight > 0).all() and (want is None or torch.allclose(sm.weight, torch.ones_like(sm.weight)))
+    # a background ring at 20-25 px: from r = 15 the line crosses it before the disc's edge
+    ring = fg * ((rr < 20) | (rr > 25)).double()
+    uv = torch.tensor(c, dtype=torch.float64) + 15.0 * d
+    sm = match_silhouette(torch.stack([ring, known]).unsqueeze(0), uv, d, (W, H), window=24.0, samples=25)
+    assert float(sm.weight.abs().max()) == 0.0
+    # from r = 30 it does not (the ring is behind the point), and the edge is found
+    uv = torch.tensor(c, dtype=torch.float64) + 30.0 * d
+    sm = match_silhouette(torch.stack([ring, known]).unsqueeze(0), uv, d, (W, H), window=24.0, samples=25)
+    assert (sm.weight > 0).all() and torch.allclose(sm.offset, torch.full_like(sm.offset, 10.0), atol=0.25)
+    # unknown pixels on the line, or a line inside the foreground all along: no match
+    hole = known.clone()
+    hole[:, 115:] = 0.0                                     # the right of the image unknown
+    sm = match_silhouette(torch.stack([fg, hole]).unsqueeze(0), uv, d, (W, H), window=24.0, samples=25)
+    right = d[:, 0] > 0.25                                  # the lines that reach x = 115 (up to 100 + 54 cos)
+    assert float(sm.weight[right].abs().max()) == 0.0 and (sm.weight[~right] > 0).all()
+    big = torch.stack([(200 - rr).clamp(0, 1), known]).unsqueeze(0)
+    assert float(match_silhouette(big, uv, d, (W, H)).weight.abs().max()) == 0.0
+    # keep=False points are left out
+    keep = torch.arange(12) % 2 == 0
+    sm = match_silhouette(maps, uv, d, (W, H), keep=keep)
+    assert (sm.weight[keep] > 0).all() and float(sm.weight[~keep].abs().max()) == 0.0
+
+
+def test_outline_term_and_its_gradient():
+    """``CostConfig.outline_weight``: off (0, the default) the cost has no outline term and is
+    what it was; on, over a frame rendered against a known empty scene, it adds
+    ½ w τ ρ(e²) per matched rim point, a pose with the left arm swung out costs more in it than
+    the true pose, and its share of BodyProblem.linearize's gradient equals the finite
+    differences of ½ Σ c ρ(e(x)²) / N with e(x) = dᵀ(target − uv(x)) and the targets held (as
+    the optimiser holds every association within an iteration); float64."""
+    from helpers import body_beside_scene
+    cam, r, m, x0, f0, f1, aside = body_beside_scene(0.0, 0.6)
+    feats = compute_features(f0, None, background=r.background)
+    L = m.layout
+    arm = x0.clone()
+    arm[L.index("l_shoulder_abd")] += 0.4
+    X = torch.stack([x0, arm])
+    off = Objective(m, cam, feats).evaluate(X, edge_only=True)
+    on = Objective(m, cam, feats, CostConfig(outline_weight=1.0)).evaluate(X, edge_only=True)
+    assert "outline" not in off.terms and off.edge.outline is None
+    assert torch.allclose(on.cost - on.terms["outline"], off.cost, atol=1e-6)
+    t = on.terms["outline"]
+    assert float(t[1]) > float(t[0]) > 0, t
+    es, cs, Rs = on.edge.outline
+    n = m.n_nodes
+    by_hand = torch.zeros(2).index_add_(0, on.edge.rim.batch, 0.5 * cs * Rs.rho) / n
+    assert torch.allclose(by_hand, t, atol=1e-7)
+    # the gradient, float64, associations held
+    m64 = BodyModel("human", dtype=torch.float64)
+    cam64 = cam.to(dtype=torch.float64)
+    free = L.mask("x_a")
+    x = arm.double()[None]
+    objs = [Objective(m64, cam64, feats, CostConfig(outline_weight=w)) for w in (0.0, 1.0)]
+    (_, g0, _), (_, g1, _) = (BodyProblem(o).linearize(x, free) for o in objs)
+    res = objs[1].evaluate(x, linearize=True, cols=free)
+    rim, a = res.edge.rim, res.edge.assoc
+    es, cs, Rs = res.edge.outline
+    tgt = a.uv + es.unsqueeze(-1) * a.direction
+    tt = rim.t.unsqueeze(-1)
+    rho = objs[1].rho
+    cfg = objs[1].cfg
+
+    def held(xx):
+        uvn = cam64.project(m64(xx).nodes)[0][0]
+        uvr = (1 - tt) * uvn[rim.node_a] + tt * uvn[rim.node_b]
+        e = (a.direction * (tgt - uvr)).sum(-1)
+        return float((0.5 * cs * rho(e * e, cfg.outline_sigma, cfg.nu, derivatives=False).rho).sum()) / m64.n_nodes
+
+    assert float(cs.abs().sum()) > 0
+    h = 1e-6
+    idx = torch.nonzero(free).squeeze(1)
+    for k in range(0, idx.numel(), 3):
+        xp, xm = x.clone(), x.clone()
+        xp[0, idx[k]] += h
+        xm[0, idx[k]] -= h
+        fd = (held(xp) - held(xm)) / (2 * h)
+        assert abs(float(g1[0, k] - g0[0, k]) - fd) < 1e-6 + 1e-4 * abs(fd), (L.names[int(idx[k])], float(g1[0, k] - g0[0, k]), fd)

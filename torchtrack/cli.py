@@ -242,7 +242,7 @@ def cmd_track(args) -> int:
                          proportions=_proportions(args.proportions), proportions_source=args.proportions,
                          pf_start=args.pf_start, max_size=args.max_size, size_prior=args.size_prior, aspect_sigma=args.aspect_sigma,
                          init_pose_robust=args.init_pose_robust, joint_offsets=args.joint_offsets == "on",
-                         offset_floor=args.offset_floor, max_offset=args.max_offset, silhouette=args.silhouette,
+                         offset_floor=args.offset_floor, max_offset=args.max_offset, silhouette=args.silhouette, outline=args.outline,
                          sample_metric=args.sample_metric, min_joint_separation=args.min_joint_separation,
                          estimate=args.estimate, flow_proposal=args.flow_proposal, fb_relative=args.fb_relative,
                          flow_support=args.flow_support, flow_seen=args.flow_seen, trial_scales=args.trial_scales,
@@ -532,6 +532,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "covers plus the background the model covers, against the empty scene of "
                         "--background) where the frames have a foreground map (default 0.1 for a body, 0 "
                         "for an arm; 0: the edge-only score, the paper's)")
+    p.add_argument("--outline", type=float, default=None, metavar="W",
+                   help="weight of the outline term (beyond the paper): where the frames have a foreground map, "
+                        "each visible contour point also costs W/2 rho(e^2), e its distance along the normal to the "
+                        "foreground's outline within 24 px (default 0: off; measured mixed, see the README)")
     p.add_argument("--joint-offsets", choices=("on", "off"), default="on",
                    help="on (default): the reported joints carry offsets calibrated on the click frame, each "
                         "clicked joint of that frame's estimate moved onto its click by a 3D offset fixed in "

@@ -389,6 +389,10 @@ class BodyProblem:
             e = E.residual
             gk = a.per_node(E.coeff * R.d1 * e)                     # Σ_a π ρ' e, per rim point
             hk = a.per_node(E.coeff * (R.d1 + 2 * R.d2 * e * e).clamp_min(0))
+            if E.outline is not None:                               # the outline's ½ c ρ_s(e_s²), same rows
+                es, cs, Rs = E.outline
+                gk = gk + cs * Rs.d1 * es
+                hk = hk + cs * (Rs.d1 + 2 * Rs.d2 * es * es).clamp_min(0)
             if isinstance(E.rows, RigidRows):                       # per part, in 6-space first
                 ge, He = E.rows.gradient_hessian(gk, hk)
                 g, H = g + ge, H + He

@@ -138,3 +138,75 @@ def _candidates(strength, flat, uv, direction, t, maps, to_grid, step: float, wi
     mb = F.grid_sample(maps[:, 2:3], g, mode="bilinear", padding_mode="zeros", align_corners=True)[0, 0, :, 0]
     w = m0.clamp(max=1.0) * (mb_floor + (1 - mb_floor) * mb) * taper(offset, window)
     return k, offset, w
+
+
+@dataclass
+class SilhouetteMatch:
+    """The foreground's outline along K contour normals (beyond the paper; session 26).
+
+    Attributes:
+        offset: (K,) signed sub-pixel distance along the normal (outwards) from the contour point
+            to the outermost place where the foreground probability falls through ½ on the line
+            (0 where there is none).
+        weight: (K,) 1 where the line crosses the outline well inside the window, a cosine taper
+            to 0 at its ends, and 0 where it does not cross it, touches pixels where the map
+            cannot tell the body from the scene, or the caller excluded the point.
+    """
+
+    offset: torch.Tensor
+    weight: torch.Tensor
+
+
+def match_silhouette(maps: torch.Tensor, uv: torch.Tensor, direction: torch.Tensor, size: tuple,
+                     window: float = 24.0, samples: int = 25, keep: torch.Tensor | None = None) -> SilhouetteMatch:
+    """Line search for the foreground's outline along contour normals.
+
+    Along uv + t · direction, t in [−window, window] (``samples`` points), the foreground
+    probability f is sampled; the outline is the crossing from f ≥ ½ to f < ½ after the last
+    sample with f ≥ ½ (the body's outer boundary along the line: no foreground beyond it within
+    the window), located by linear interpolation between the two samples, and kept only where
+    the line is foreground from the contour point out to it (an outline beyond the contour; for
+    one inside it, background from the outline out is implied): a gap of background between the
+    contour and the crossing means the crossing is another part's far side. A line whose every
+    sample is foreground, or background, has no crossing.
+
+    Args:
+        maps: (1, 2, H, W): the foreground probability and where it is known (1, or 0 where the
+            background holds a body that stood still); a line touching an unknown pixel is left out.
+        uv: (K, 2) contour pixels; direction: (K, 2) unit outward normals; size: (W, H).
+        keep: (K,) bool, points to consider (default all).
+    """
+    W, H = size
+    t = torch.linspace(-window, window, samples, device=uv.device, dtype=uv.dtype)
+    to_grid = uv.new_tensor([2.0 / (W - 1), 2.0 / (H - 1)])
+    g = _line_grid(uv, direction, t, to_grid)
+    v = F.grid_sample(maps.to(uv.dtype), g, mode="bilinear", padding_mode="zeros", align_corners=True)[0]   # (2, K, S)
+    return SilhouetteMatch(*_silhouette_crossing(v[0], v[1], t, float(window), keep))
+
+
+@fused
+def _silhouette_crossing(f, known, t, window: float, keep: torch.Tensor | None):
+    """``SilhouetteMatch`` fields from the foreground f and its known map (K, S) along lines at
+    offsets t (S,)."""
+    K, S = f.shape
+    fg = f >= 0.5
+    idx = torch.arange(S, device=f.device)
+    last = torch.where(fg, idx, torch.full_like(idx, -1)).amax(1)                   # (K,) last foreground sample
+    # the crossing is also the nearest to the contour point: foreground all the way out to it (an
+    # outline beyond the contour), or background all the way in to it (one inside): no gap of
+    # background between the contour and another part's far side, no hole counted as the outline
+    mid = (S - 1) // 2                                                              # t = 0
+    lo, hi = torch.minimum(last.clamp_min(0), torch.full_like(last, mid)), last
+    between = (idx.unsqueeze(0) >= lo.unsqueeze(1)) & (idx.unsqueeze(0) <= hi.unsqueeze(1))
+    solid = (fg | ~between).all(1)
+    ok = (last >= 0) & (last < S - 1) & solid & (known.amin(1) > 0.5)
+    if keep is not None:
+        ok = ok & keep
+    j = last.clamp(0, S - 2)
+    f0 = f.gather(1, j.unsqueeze(1)).squeeze(1)
+    f1 = f.gather(1, (j + 1).unsqueeze(1)).squeeze(1)
+    step = float(2 * window / (S - 1))
+    frac = ((f0 - 0.5) / (f0 - f1).clamp_min(1e-6)).clamp(0, 1)
+    offset = torch.where(ok, t.index_select(0, j) + frac * step, torch.zeros_like(f0))
+    weight = torch.where(ok, taper(offset, window), torch.zeros_like(f0))
+    return offset, weight

@@ -45,7 +45,7 @@ from ..image import FrameFeatures
 from ..model import BodyModel
 from ..model.body import RigidRows
 from ..model.kinematics import TILT
-from .association import EdgeAssociation, associate_edges
+from .association import EdgeAssociation, associate_edges, match_silhouette
 from .robust import Rho, robust
 from .visibility import RimPoints, Visibility, node_visibility, rim_points
 
@@ -88,6 +88,16 @@ class CostConfig:
             node whose previous pose put it on the background (a drifted limb, a part drawn wider
             than the body) is not held there by the background's zero flow. Without a background
             it does nothing.
+        outline_weight: w_s > 0 (beyond the paper; session 26): where the frame has a foreground
+            map, every visible rim point not backed by another part also costs
+            ``½ w_s τ ρ_s(e_s²)``, e_s the signed distance along its normal to the foreground's
+            outline (``match_silhouette``: the outermost fall of the foreground probability
+            through ½ within ±``outline_window`` px), τ its taper, ρ_s the edge term's ρ with
+            σ = ``outline_sigma``. It pulls a contour to the body's outline from further than the
+            edge search reaches (a foreshortened shin whose foot ends short of the person's). 0:
+            off (the paper).
+        outline_sigma, outline_window, outline_samples: σ (px), half-length (px) and points of
+            that line search.
     """
 
     robust: str = "lorentzian"
@@ -112,6 +122,10 @@ class CostConfig:
     assign_temperature: float = 0.5
     backing_offset: float = 4.0
     flow_foreground: bool = True
+    outline_weight: float = 0.0
+    outline_sigma: float = 3.0
+    outline_window: float = 24.0
+    outline_samples: int = 25
 
 
 @dataclass
@@ -128,6 +142,10 @@ class EdgeBlock:
         rim: the K rim points (``RimPoints``) the candidates belong to.
         robust: ``Rho`` of the edge term's ρ at e², with its derivatives when linearised (else None).
         jacobian: (K, Dc), ``rows`` as a tensor (formed on first use).
+        outline: with ``CostConfig.outline_weight`` and a foreground map: (e_s, c_s, Rho) per
+            rim point (K,): the signed distance to the foreground's outline, its coefficient
+            w_s τ, and ρ_s at e_s² (with derivatives when linearised); the term is
+            ½ Σ c_s ρ_s(e_s²) and shares ``rows`` with the edge term. Else None.
     """
 
     assoc: EdgeAssociation
@@ -136,6 +154,7 @@ class EdgeBlock:
     rows: "torch.Tensor | RigidRows | None" = None
     rim: RimPoints | None = None
     robust: Rho | None = None
+    outline: tuple | None = None
 
     @property
     def jacobian(self) -> torch.Tensor | None:
@@ -218,6 +237,7 @@ class Objective:
         self.prev_uv = None
         self.evaluations = 0          # hypotheses evaluated so far (a pool of B counts B), for budgets
         self._fg_low = None           # the foreground map at the z-buffer's size (``silhouette_of``)
+        self._outline_maps = None     # (1, 2, H, W) foreground and where it is known (``outline_weight``)
         if x_prev is not None and features.has_flow:
             with torch.no_grad():
                 xp = x_prev.to(**kw)
@@ -419,6 +439,15 @@ class Objective:
         p = 0.5 * (assoc.per_node(pi * r) + const)                                  # (K,)
         edge = x.new_zeros(B).index_add_(0, b, p)
         edge_blk = EdgeBlock(assoc, e, coeff, None, rim, Re)
+        maps = self.outline_maps() if cfg.outline_weight > 0 else None
+        outline = None
+        if maps is not None:                     # the foreground's outline along the normals
+            sm = match_silhouette(maps, rim.uv, d, self.features.size, cfg.outline_window, cfg.outline_samples,
+                                  keep=~backed)
+            Rs = self.rho(sm.offset * sm.offset, cfg.outline_sigma, cfg.nu, derivatives=linearize)
+            cs = cfg.outline_weight * sm.weight
+            outline = x.new_zeros(B).index_add_(0, b, 0.5 * cs * Rs.rho)
+            edge_blk.outline = (sm.offset, cs, Rs)
         if linearize:                            # J only at the rows used (m.image_jacobian_rows)
             Jr = m.image_jacobian_rows(x, st, cam, b, rim.node_a, cols, rim.node_b, rim.t)    # (K, 2, Dc), t held fixed
             if isinstance(Jr, RigidRows):                                           # e = dᵀ(target − uv): −dᵀ M
@@ -432,4 +461,21 @@ class Objective:
         nu_node = 0.5 * self.rho_out                                                  # an unmatched node's cost
         terms = {"edge": edge / N, "back": n_bf * cfg.nu_bf * nu_node / N,
                  "occluded": n_occ * cfg.k_occ * nu_node / N, "outside": n_out * nu_node / N}
+        if outline is not None:
+            terms["outline"] = outline / N
         return terms, edge_blk
+
+    def outline_maps(self) -> torch.Tensor | None:
+        """(1, 2, H, W) the frame's foreground probability and where it is known (0 where the
+        background holds a body that stood still, ``FrameFeatures.still``), in the model's dtype
+        (made once); None without a foreground map."""
+        fg = self.features.foreground
+        if fg is None:
+            return None
+        if self._outline_maps is None:
+            kw = dict(dtype=self.model.dtype, device=self.model.device)
+            f = fg.to(**kw)
+            still = self.features.still
+            known = torch.ones_like(f) if still is None else 1 - still.to(**kw)
+            self._outline_maps = torch.stack([f, known]).unsqueeze(0)
+        return self._outline_maps
