@@ -22,7 +22,7 @@ import torch
 
 from ..camera import in_rect
 from ..fused import fused
-from ..raster import decode_keys, zbuffer_keys
+from ..raster import _LABEL_BITS, _LABELS, DEPTH_QUANTUM, EMPTY_KEY, decode_keys, zbuffer_keys
 
 
 @dataclass
@@ -58,7 +58,8 @@ class Visibility:
 
     def label_at(self, uv: torch.Tensor, batch: torch.Tensor) -> torch.Tensor:
         """Part label of the pool's z-buffer (−1: no body) at pixels uv (K, 2) of hypotheses batch (K,)."""
-        return self.depth_label_at(uv, batch)[1]
+        k = keys_at(self.zkeys, uv, batch, self.scale)
+        return torch.where(k != EMPTY_KEY, k & (_LABELS - 1), -1).long()
 
 
 def facing_values(nodes: torch.Tensor, normals: torch.Tensor, camera_center: torch.Tensor) -> torch.Tensor:
@@ -99,10 +100,9 @@ def zbuffer_size(width: int, height: int, scale: float) -> tuple[int, int]:
 def _zbuffer_pixel(uv: torch.Tensor, scale: float, h: int, w: int) -> torch.Tensor:
     """(...) long: row-major index of the z-buffer pixel (h × w, at ``scale``) nearest to image
     points uv (..., 2), clamped to the buffer."""
-    low = (uv + 0.5) * scale - 0.5
-    px = low[..., 0].round().clamp(0, w - 1).long()
-    py = low[..., 1].round().clamp(0, h - 1).long()
-    return py * w + px
+    low = ((uv + 0.5) * scale - 0.5).round()
+    p = torch.minimum(low.clamp_min(0), low.new_tensor([w - 1, h - 1])).long()     # (..., 2): x, y
+    return (p * p.new_tensor([1, w])).sum(-1)
 
 
 def keys_at(zkeys: torch.Tensor, uv: torch.Tensor, batch: torch.Tensor, scale: float) -> torch.Tensor:
@@ -114,8 +114,10 @@ def keys_at(zkeys: torch.Tensor, uv: torch.Tensor, batch: torch.Tensor, scale: f
 def _behind_other(keys: torch.Tensor, part: torch.Tensor, depth: torch.Tensor, tol: float) -> torch.Tensor:
     """bool: points of ``part`` at ``depth`` behind a different part's surface (z-buffer ``keys``)
     by more than ``tol``. All arguments broadcast."""
-    z_at, l_at = decode_keys(keys, depth.dtype)
-    return (l_at >= 0) & (l_at != part) & (z_at < depth - tol)
+    # decode_keys' depth and label, compared without forming them: an empty key's depth is +inf
+    # and its label −1 there, so it is behind nothing
+    hit = keys != EMPTY_KEY
+    return hit & ((keys & (_LABELS - 1)) != part) & ((keys >> _LABEL_BITS).to(depth.dtype) * DEPTH_QUANTUM < depth - tol)
 
 
 @fused
