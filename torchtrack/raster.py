@@ -122,13 +122,14 @@ def _fragments(ids, coef, x0, y0, w, count):
     dy = torch.div(k, ww, rounding_mode="floor")
     px = x0.index_select(0, fid) + (k - dy * ww)
     py = y0.index_select(0, fid) + dy
-    c = coef.index_select(1, fid)                             # (9, M)
+    c = coef.index_select(1, fid).view(3, 3, -1)              # (plane, a b c, M): λ0, λ1, 1/z
     qx, qy = px.to(c.dtype), py.to(c.dtype)
-    l0 = c[0] * qx + c[1] * qy + c[2]
-    l1 = c[3] * qx + c[4] * qy + c[5]
-    iz = c[6] * qx + c[7] * qy + c[8]
+    planes = c[:, 0] * qx + c[:, 1] * qy + c[:, 2]             # (3, M)
+    l0, l1 = planes[0], planes[1]
     keep = torch.nonzero((l0 >= 0) & (l1 >= 0) & (l0 + l1 <= 1)).squeeze(1)
-    return tuple(a.index_select(0, keep) for a in (fid, px, py, l0, l1, iz))
+    ints = torch.stack([fid, px.to(fid.dtype), py.to(fid.dtype)]).index_select(1, keep)
+    l0, l1, iz = planes.index_select(1, keep).unbind(0)
+    return ints[0], ints[1].to(px.dtype), ints[2].to(py.dtype), l0, l1, iz
 
 
 def rasterize(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, width: int, height: int,
