@@ -2,6 +2,7 @@
 """Time this checkout's hot paths against another checkout's, interleaved in one process; prints JSON.
 
     python scripts/paired_bench.py --base DIR [--repeats 40] [--threads 1] [--only arm,body,pool,optim]
+                                   [--keep-memory on|off]
 
 On a shared machine whose speed swings by a factor of two within minutes, two benchmark runs a
 minute apart rank nothing. Here both versions run in the same process, call by call in
@@ -141,6 +142,9 @@ def main():
     ap.add_argument("--repeats", type=int, default=40)
     ap.add_argument("--threads", type=int, default=1, help="torch threads (the trackers' small pools run on 1)")
     ap.add_argument("--only", default="arm,body,pool,optim")
+    ap.add_argument("--keep-memory", choices=("on", "off"), default="on",
+                    help="keep freed memory mapped (torchtrack.memory), as the torchtrack command and bench.py do "
+                         "(default on; both versions share the process's allocator either way)")
     args = ap.parse_args()
     parts = [p for p in args.only.split(",") if p]
     bad = [p for p in parts if p not in ("arm", "body", "pool", "optim")]
@@ -150,7 +154,10 @@ def main():
         sys.exit(f"paired_bench.py: --repeats must be at least 1, got {args.repeats}")
     torch.set_num_threads(args.threads)
     import torchtrack
-    out = {"torch": torch.__version__, "threads": args.threads, "repeats": args.repeats, "base": str(args.base)}
+    from torchtrack.memory import keep_freed_memory
+    kept = keep_freed_memory(args.keep_memory == "on") and args.keep_memory == "on"
+    out = {"torch": torch.__version__, "threads": args.threads, "repeats": args.repeats, "base": str(args.base),
+           "keep_memory": bool(kept)}
     with tempfile.TemporaryDirectory() as d:
         base = _import_base(args.base, d)
         pkgs = {"new": torchtrack, "base": base}

@@ -21,7 +21,7 @@ from .versions import version
 
 def in_rect(uv: torch.Tensor, width: float, height: float) -> torch.Tensor:
     """(..., 2) pixels → (...,) bool, inside a width × height image (pixel centres at integers)."""
-    return ((uv >= -0.5) & (uv <= uv.new_tensor([width - 0.5, height - 0.5]))).all(-1)
+    return (uv[..., 0] >= -0.5) & (uv[..., 0] <= width - 0.5) & (uv[..., 1] >= -0.5) & (uv[..., 1] <= height - 0.5)
 
 
 class Camera:

@@ -41,41 +41,24 @@ class Raster:
         return out * self.mask.unsqueeze(-1)
 
 
-_CONSTANTS: dict = {}
-
-
-def _setup_constants(width: int, height: int, like: torch.Tensor) -> tuple[torch.Tensor, ...]:
-    """The small constant tensors of ``_triangle_setup`` in ``like``'s dtype and device, made once
-    (outside any compiled function): the (2, 1) columns [width − 1, height − 1], [0, 0] and
-    [−1, −1] (``_bboxes``' clamps) and (3, 1) [0, 0, −1] (``_plane_coefficients``' λ0 of a
-    degenerate triangle)."""
-    k = (width, height, like.dtype, str(like.device))
-    if k not in _CONSTANTS:
-        lim = torch.tensor([[width - 1], [height - 1]], dtype=like.dtype, device=like.device)
-        _CONSTANTS[k] = (lim, torch.zeros_like(lim), torch.full_like(lim, -1),
-                         torch.tensor([[0.0], [0.0], [-1.0]], dtype=like.dtype, device=like.device))
-    return _CONSTANTS[k]
-
-
-def _bboxes(P: torch.Tensor, width: int, height: int, near: float, consts: tuple | None = None):
+def _bboxes(P: torch.Tensor, width: int, height: int, near: float):
     """Clipped integer pixel boxes of triangles P: (3, 3, T) (coordinate u, v, z × vertex ×
     triangle; every row contiguous, so that each operation runs over T contiguous values);
-    returns x0, y0, w, h, count (T,) int (h = 0 where w = 0). The u and v rows go through each
-    step together, (2, T) at a time (few operations for a small pool). ``consts``:
-    ``_setup_constants`` (made here if not given)."""
-    lo = P.amin(1)                                                          # (3, T): u, v, z
-    uv = P[:2]
-    hi = uv.amax(1).floor()                                                 # (2, T)
-    lo_uv = lo[:2].ceil()
-    lim, zero, minus_one, _ = _setup_constants(width, height, P) if consts is None else consts
-    keep = (lo[2] > near) & torch.isfinite(uv.sum((0, 1)))                # every vertex finite
-    keep &= (hi >= 0).all(0) & (lo_uv <= lim).all(0)
-    xy0 = torch.where(keep, lo_uv, 0).clamp(min=zero, max=lim).int()
-    xy1 = torch.where(keep, hi, -1).clamp(min=minus_one, max=lim).int()
-    wh = (xy1 - xy0 + 1).clamp_min(0)
-    w = wh[0]
-    h = torch.where(w > 0, wh[1], 0)
-    return xy0[0], xy0[1], w, h, w * h
+    returns x0, y0, w, h, count (T,) int (h = 0 where w = 0)."""
+    (u0, u1, u2), (v0, v1, v2), (z0, z1, z2) = (c.unbind(0) for c in P.unbind(0))
+    keep = (torch.minimum(torch.minimum(z0, z1), z2) > near) & torch.isfinite(u0 + u1 + u2 + v0 + v1 + v2)
+    lox = torch.minimum(torch.minimum(u0, u1), u2).ceil()
+    loy = torch.minimum(torch.minimum(v0, v1), v2).ceil()
+    hix = torch.maximum(torch.maximum(u0, u1), u2).floor()
+    hiy = torch.maximum(torch.maximum(v0, v1), v2).floor()
+    keep &= (hix >= 0) & (lox <= width - 1) & (hiy >= 0) & (loy <= height - 1)
+    x0 = torch.where(keep, lox, 0).clamp(0, width - 1).int()
+    y0 = torch.where(keep, loy, 0).clamp(0, height - 1).int()
+    x1 = torch.where(keep, hix, -1).clamp(-1, width - 1).int()
+    y1 = torch.where(keep, hiy, -1).clamp(-1, height - 1).int()
+    w = (x1 - x0 + 1).clamp_min(0)
+    h = torch.where(w > 0, (y1 - y0 + 1).clamp_min(0), 0)
+    return x0, y0, w, h, w * h
 
 
 def _chunks(count, max_fragments):
@@ -89,27 +72,30 @@ def _chunks(count, max_fragments):
     return ids, [(s, e) for s, e in zip(edges[:-1], edges[1:]) if e > s]
 
 
-def _plane_coefficients(P: torch.Tensor, outside: torch.Tensor | None = None) -> torch.Tensor:
+def _plane_coefficients(P: torch.Tensor) -> torch.Tensor:
     """Screen-space affine coefficients per triangle, (9, T): λ0, λ1 (barycentrics of vertices 0
     and 1) and 1/z, each ``a·x + b·y + c`` at pixel (x, y), for triangles P: (3, 3, T) (see
     ``_bboxes``). Degenerate triangles get coefficients that put every pixel outside.
 
     λ_i is the edge function of the edge opposite vertex i, from v_{i+1} to v_{i+2}, over the
-    doubled signed area; the three edges are computed together, (3, T) at a time. ``outside``:
-    the (3, 1) coefficients [0, 0, −1] of a degenerate triangle's λ0 (``_setup_constants``)."""
+    doubled signed area."""
     u, v, z = P.unbind(0)                                                   # (3, T) each: vertex × triangle
     e1u, e1v, e2u, e2v = u[1] - u[0], v[1] - v[0], u[2] - u[0], v[2] - v[0]
     area = e1u * e2v - e1v * e2u                                            # doubled signed area
     ok = area.abs() > 1e-12
     inv = torch.where(ok, torch.reciprocal(torch.where(ok, area, 1.0)), 0.0)
-    ua, va, ub, vb = u.roll(-1, 0), v.roll(-1, 0), u.roll(-2, 0), v.roll(-2, 0)   # row i: v_{i+1}, v_{i+2}
-    du, dv = ub - ua, vb - va
-    L = torch.stack([(-dv) * inv, du * inv, (dv * ua - du * va) * inv])    # (a, b, c) × edge × triangle
-    t = L / z                                                               # each λ_i / z_i
-    iz = t[:, 0] + t[:, 1] + t[:, 2]
-    if outside is None:
-        outside = P.new_tensor([[0.0], [0.0], [-1.0]])
-    return torch.cat([torch.where(ok, L[:, 0], outside), L[:, 1], iz])
+    rows, iz = [], None
+    for i in range(3):
+        a, b = (i + 1) % 3, (i + 2) % 3                                     # the edge v_a → v_b
+        du, dv = u[b] - u[a], v[b] - v[a]
+        L = ((-dv) * inv, du * inv, (dv * u[a] - du * v[a]) * inv)          # λ_i's a, b, c
+        if i == 0:
+            rows += [torch.where(ok, L[0], 0.0), torch.where(ok, L[1], 0.0), torch.where(ok, L[2], -1.0)]
+        elif i == 1:
+            rows += list(L)
+        t = [c / z[i] for c in L]
+        iz = t if iz is None else [p + q for p, q in zip(iz, t)]
+    return torch.stack(rows + iz)
 
 
 def _fragments(ids, coef, x0, y0, w, count):
@@ -122,14 +108,13 @@ def _fragments(ids, coef, x0, y0, w, count):
     dy = torch.div(k, ww, rounding_mode="floor")
     px = x0.index_select(0, fid) + (k - dy * ww)
     py = y0.index_select(0, fid) + dy
-    c = coef.index_select(1, fid).view(3, 3, -1)              # (plane, a b c, M): λ0, λ1, 1/z
+    c = coef.index_select(1, fid)                             # (9, M)
     qx, qy = px.to(c.dtype), py.to(c.dtype)
-    planes = c[:, 0] * qx + c[:, 1] * qy + c[:, 2]             # (3, M)
-    l0, l1 = planes[0], planes[1]
+    l0 = c[0] * qx + c[1] * qy + c[2]
+    l1 = c[3] * qx + c[4] * qy + c[5]
+    iz = c[6] * qx + c[7] * qy + c[8]
     keep = torch.nonzero((l0 >= 0) & (l1 >= 0) & (l0 + l1 <= 1)).squeeze(1)
-    ints = torch.stack([fid, px.to(fid.dtype), py.to(fid.dtype)]).index_select(1, keep)
-    l0, l1, iz = planes.index_select(1, keep).unbind(0)
-    return ints[0], ints[1].to(px.dtype), ints[2].to(py.dtype), l0, l1, iz
+    return tuple(a.index_select(0, keep) for a in (fid, px, py, l0, l1, iz))
 
 
 def rasterize(uv: torch.Tensor, depth: torch.Tensor, faces: torch.Tensor, width: int, height: int,
@@ -201,15 +186,11 @@ def _vertex_rows(uv: torch.Tensor, depth: torch.Tensor, vi: torch.Tensor) -> tor
     return P.index_select(1, vi).view(3, 3, -1)
 
 
+@fused
 def _triangle_setup(P: torch.Tensor, width: int, height: int, near: float):
     """Pixel boxes and plane coefficients of triangles P: (3, 3, T) (see ``_bboxes``): x0, y0, w,
     h, count (T,) int and coef (9, T) (see ``_plane_coefficients``)."""
-    return _triangle_setup_fused(P, width, height, near, _setup_constants(width, height, P))
-
-
-@fused
-def _triangle_setup_fused(P: torch.Tensor, width: int, height: int, near: float, consts: tuple):
-    return (*_bboxes(P, width, height, near, consts), _plane_coefficients(P, consts[3]))
+    return (*_bboxes(P, width, height, near), _plane_coefficients(P))
 
 
 def _depth_key(iz: torch.Tensor, lab: torch.Tensor) -> torch.Tensor:

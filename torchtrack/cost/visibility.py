@@ -100,9 +100,14 @@ def zbuffer_size(width: int, height: int, scale: float) -> tuple[int, int]:
 def _zbuffer_pixel(uv: torch.Tensor, scale: float, h: int, w: int) -> torch.Tensor:
     """(...) long: row-major index of the z-buffer pixel (h × w, at ``scale``) nearest to image
     points uv (..., 2), clamped to the buffer."""
-    low = ((uv + 0.5) * scale - 0.5).round()
-    p = torch.minimum(low.clamp_min(0), low.new_tensor([w - 1, h - 1])).long()     # (..., 2): x, y
-    return (p * p.new_tensor([1, w])).sum(-1)
+    low = (uv + 0.5) * scale - 0.5
+    px = low[..., 0].round().clamp_(0, w - 1)
+    py = low[..., 1].round().clamp_(0, h - 1)
+    if h * w >= 2 ** 24 or uv.dtype not in (torch.float32, torch.float64):
+        return py.long() * w + px.long()
+    # the row-major index formed in place in floating point (exact: integers below 2^24) and
+    # converted once: fewer large temporaries than long arithmetic (about 0.7 of the time)
+    return py.mul_(w).add_(px).long()
 
 
 def keys_at(zkeys: torch.Tensor, uv: torch.Tensor, batch: torch.Tensor, scale: float) -> torch.Tensor:
