@@ -942,3 +942,104 @@ def test_outline_term_and_its_gradient():
         xm[0, idx[k]] -= h
         fd = (held(xp) - held(xm)) / (2 * h)
         assert abs(float(g1[0, k] - g0[0, k]) - fd) < 1e-6 + 1e-4 * abs(fd), (L.names[int(idx[k])], float(g1[0, k] - g0[0, k]), fd)
+
+
+def test_nearest_rim_matches_brute_force_and_outline_points_follow_the_blob():
+    """``nearest_rim``: for every hypothesis and outline point, the nearest of that hypothesis's
+    rim points (a brute-force search agrees, also with the distances chunked), the signed distance
+    along its normal and a weight that is 1 near and 0 beyond the radius; ``outline_points`` lie on
+    a square's outline, about ``spacing`` apart, and not next to still pixels."""
+    from torchtrack.cost.association import nearest_rim
+    from torchtrack.image import outline_points
+    g = torch.Generator().manual_seed(1)
+    B, Q = 5, 40
+    counts = torch.tensor([7, 0, 12, 3, 9])
+    batch = torch.arange(B).repeat_interleave(counts)
+    uv = torch.rand(int(counts.sum()), 2, generator=g, dtype=torch.float64) * 100
+    d = torch.nn.functional.normalize(torch.randn(uv.shape[0], 2, generator=g, dtype=torch.float64), dim=-1)
+    pts = torch.rand(Q, 2, generator=g, dtype=torch.float64) * 100
+    for chunk in (1 << 24, 50):
+        k, e, w = nearest_rim(pts, uv, d, batch, B, 30.0, chunk=chunk)
+        got = {}
+        for kk, ee, ww in zip(k.tolist(), e.tolist(), w.tolist()):
+            got.setdefault(int(batch[kk]), []).append((kk, ee, ww))
+        for b in range(B):
+            rows = torch.nonzero(batch == b).squeeze(1)
+            want = []
+            for q in range(Q):
+                if rows.numel() == 0:
+                    continue
+                dist = (uv[rows] - pts[q]).norm(dim=-1)
+                j = int(dist.argmin())
+                if float(dist[j]) < 30.0:
+                    kk = int(rows[j])
+                    want.append((kk, float((d[kk] * (pts[q] - uv[kk])).sum()), float(dist[j])))
+            have = got.get(b, [])
+            assert len(have) == len(want), (b, len(have), len(want))
+            for (k1, e1, w1), (k2, e2, dd) in zip(have, want):
+                assert k1 == k2 and abs(e1 - e2) < 1e-9
+                assert (w1 == 1.0) if dd <= 18.0 else (0.0 <= w1 < 1.0)
+    # an outline: a 40 x 30 square
+    fg = np.zeros((80, 100), np.float32)
+    fg[20:50, 30:70] = 1.0
+    p = outline_points(fg, None, spacing=4.0)
+    on_edge = (np.isclose(p[:, 0], 30) | np.isclose(p[:, 0], 69) | np.isclose(p[:, 1], 20) | np.isclose(p[:, 1], 49))
+    assert on_edge.all() and 30 <= len(p) <= 40, len(p)
+    still = np.zeros((80, 100), bool)
+    still[:, :40] = True
+    ps = outline_points(fg, still, spacing=4.0)
+    assert len(ps) < len(p) and (ps[:, 0] >= 43).all()
+    assert outline_points(np.zeros((80, 100), np.float32)).shape == (0, 2)
+
+
+def test_chamfer_term_and_its_gradient():
+    """``CostConfig.chamfer_weight``: off, no term; on, over a frame rendered against a known empty
+    scene, the term is ½ Σ w τ ρ(e²) / N over the matched outline points, a pose with the left arm
+    swung out costs more in it than the true pose, and its share of ``BodyProblem.linearize``'s
+    gradient equals finite differences with the outline points' rim points and the targets held;
+    float64."""
+    from helpers import body_beside_scene
+    cam, r, m, x0, f0, f1, aside = body_beside_scene(0.0, 0.6)
+    feats = compute_features(f0, None, background=r.background)
+    L = m.layout
+    arm = x0.clone()
+    arm[L.index("l_shoulder_abd")] += 0.4
+    X = torch.stack([x0, arm])
+    off = Objective(m, cam, feats).evaluate(X, edge_only=True)
+    on_obj = Objective(m, cam, feats, CostConfig(chamfer_weight=1.0))
+    on = on_obj.evaluate(X, edge_only=True)
+    assert "chamfer" not in off.terms and off.edge.chamfer is None
+    assert torch.allclose(on.cost - on.terms["chamfer"], off.cost, atol=1e-6)
+    t = on.terms["chamfer"]
+    assert float(t[1]) > float(t[0]) > 0, t
+    kc, ec, cc, Rc = on.edge.chamfer
+    by_hand = torch.zeros(2).index_add_(0, on.edge.rim.batch[kc], 0.5 * cc * Rc.rho) / m.n_nodes
+    assert torch.allclose(by_hand, t, atol=1e-7)
+    assert on_obj.chamfer_points().shape[0] > 20
+    m64 = BodyModel("human", dtype=torch.float64)
+    cam64 = cam.to(dtype=torch.float64)
+    free = L.mask("x_a")
+    x = arm.double()[None]
+    objs = [Objective(m64, cam64, feats, CostConfig(chamfer_weight=w)) for w in (0.0, 1.0)]
+    (_, g0, _), (_, g1, _) = (BodyProblem(o).linearize(x, free) for o in objs)
+    res = objs[1].evaluate(x, linearize=True, cols=free)
+    rim, a = res.edge.rim, res.edge.assoc
+    kc, ec, cc, Rc = res.edge.chamfer
+    tgt = a.uv[kc] + ec.unsqueeze(-1) * a.direction[kc]
+    tt = rim.t.unsqueeze(-1)
+    rho, cfg = objs[1].rho, objs[1].cfg
+
+    def held(xx):
+        uvn = cam64.project(m64(xx).nodes)[0][0]
+        uvr = ((1 - tt) * uvn[rim.node_a] + tt * uvn[rim.node_b])[kc]
+        e = (a.direction[kc] * (tgt - uvr)).sum(-1)
+        return float((0.5 * cc * rho(e * e, cfg.chamfer_sigma, cfg.nu, derivatives=False).rho).sum()) / m64.n_nodes
+
+    h = 1e-6
+    idx = torch.nonzero(free).squeeze(1)
+    for k in range(0, idx.numel(), 3):
+        xp, xm = x.clone(), x.clone()
+        xp[0, idx[k]] += h
+        xm[0, idx[k]] -= h
+        fd = (held(xp) - held(xm)) / (2 * h)
+        assert abs(float(g1[0, k] - g0[0, k]) - fd) < 1e-6 + 1e-4 * abs(fd), (L.names[int(idx[k])], float(g1[0, k] - g0[0, k]), fd)

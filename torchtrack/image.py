@@ -413,6 +413,28 @@ def foreground_boundary(foreground: np.ndarray, sigma: float) -> np.ndarray:
     return cv2.min(cv2.multiply(cv2.GaussianBlur(band, (k, k), sigma), 2.0), 1.0)
 
 
+def outline_points(foreground: np.ndarray, still: np.ndarray | None = None, spacing: float = 4.0,
+                   min_area: float = 50.0) -> np.ndarray:
+    """(Q, 2) float32 pixels (x, y) along the outer outlines of ``foreground`` > ½, about
+    ``spacing`` px apart: the external contours (OpenCV) of blobs of at least ``min_area`` px,
+    without the points within 3 px of ``still`` (H, W) bool pixels, where the map cannot tell the
+    body from the scene (``FrameFeatures.still``)."""
+    mask = (foreground > 0.5).astype(np.uint8)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    pts = []
+    step = max(1, int(round(spacing)))
+    for c in contours:
+        if cv2.contourArea(c) >= min_area:
+            pts.append(c[::step, 0, :])
+    if not pts:
+        return np.zeros((0, 2), np.float32)
+    p = np.concatenate(pts).astype(np.float32)
+    if still is not None and still.any():
+        near = cv2.dilate(still.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
+        p = p[~near[p[:, 1].astype(int), p[:, 0].astype(int)]]
+    return p
+
+
 def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
                      config: FeatureConfig | None = None, background: np.ndarray | None = None,
                      prev_foreground: torch.Tensor | None = None) -> FrameFeatures:

@@ -393,6 +393,10 @@ class BodyProblem:
                 es, cs, Rs = E.outline
                 gk = gk + cs * Rs.d1 * es
                 hk = hk + cs * (Rs.d1 + 2 * Rs.d2 * es * es).clamp_min(0)
+            if E.chamfer is not None and E.chamfer[0].numel():      # outline points on their rim points' rows
+                kc, ec, cc, Rc = E.chamfer
+                gk = gk.index_add(0, kc, cc * Rc.d1 * ec)
+                hk = hk.index_add(0, kc, cc * (Rc.d1 + 2 * Rc.d2 * ec * ec).clamp_min(0))
             if isinstance(E.rows, RigidRows):                       # per part, in 6-space first
                 ge, He = E.rows.gradient_hessian(gk, hk)
                 g, H = g + ge, H + He

@@ -210,3 +210,46 @@ def _silhouette_crossing(f, known, t, window: float, keep: torch.Tensor | None):
     offset = torch.where(ok, t.index_select(0, j) + frac * step, torch.zeros_like(f0))
     weight = torch.where(ok, taper(offset, window), torch.zeros_like(f0))
     return offset, weight
+
+
+def nearest_rim(points: torch.Tensor, uv: torch.Tensor, direction: torch.Tensor, batch: torch.Tensor, B: int,
+                radius: float, chunk: int = 1 << 24):
+    """Match every point of the foreground's outline to each hypothesis's nearest rim point
+    (beyond the paper; session 26): the image's side of a chamfer distance.
+
+    Args:
+        points: (Q, 2) outline pixels (``image.outline_points``), shared by the pool.
+        uv, direction: (K, 2) rim points and their unit outward normals; batch: (K,) their
+            hypotheses, nondecreasing (as ``rim_points`` makes them). B: the pool's size.
+        radius: pairs farther apart are left out; the weight falls to 0 there (``taper``).
+        chunk: the most distances held at once.
+
+    Returns k (M,) the rim point, e (M,) the point's signed distance along that rim point's normal
+    ``dᵀ(q − uv_k)`` and w (M,) the weight, for the M (hypothesis, outline point) pairs within
+    ``radius``.
+    """
+    K, Q = uv.shape[0], points.shape[0]
+    empty = (batch.new_zeros(0), uv.new_zeros(0), uv.new_zeros(0))
+    if K == 0 or Q == 0:
+        return empty
+    counts = torch.bincount(batch, minlength=B)
+    starts = torch.cumsum(counts, 0) - counts
+    kmax = int(counts.max())
+    pos = torch.arange(K, device=uv.device) - starts.index_select(0, batch)
+    # padded per hypothesis; the padding far away (an image is much smaller than 1e6 px)
+    pad = uv.new_full((B * kmax, 2), 1e6).index_copy_(0, batch * kmax + pos, uv).view(B, kmax, 2)
+    rows = max(1, chunk // max(1, Q * kmax))
+    dist, ki = [], []
+    for b0 in range(0, B, rows):
+        p = pad[b0:b0 + rows]
+        v, i = torch.cdist(points.unsqueeze(0).expand(p.shape[0], Q, 2), p).min(-1)          # (b, Q)
+        dist.append(v)
+        ki.append(i)
+    dist = torch.cat(dist)                                                                # (B, Q)
+    bb, qq = torch.nonzero(dist < radius, as_tuple=True)
+    if bb.numel() == 0:
+        return empty
+    flat = bb * Q + qq
+    k = starts.index_select(0, bb) + torch.cat(ki).view(-1).index_select(0, flat)
+    e = (direction.index_select(0, k) * (points.index_select(0, qq) - uv.index_select(0, k))).sum(-1)
+    return k, e, taper(dist.view(-1).index_select(0, flat), radius)

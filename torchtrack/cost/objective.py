@@ -45,7 +45,7 @@ from ..image import FrameFeatures
 from ..model import BodyModel
 from ..model.body import RigidRows
 from ..model.kinematics import TILT
-from .association import EdgeAssociation, associate_edges, match_silhouette
+from .association import EdgeAssociation, associate_edges, match_silhouette, nearest_rim
 from .robust import Rho, robust
 from .visibility import RimPoints, Visibility, node_visibility, rim_points
 
@@ -98,6 +98,13 @@ class CostConfig:
             off (the paper).
         outline_sigma, outline_window, outline_samples: σ (px), half-length (px) and points of
             that line search.
+        chamfer_weight: w_c > 0 (beyond the paper; session 26): where the frame has a foreground
+            map, every point of the foreground's outer outline (``image.outline_points``, about
+            ``chamfer_spacing`` px apart) costs ``½ w_c τ ρ_c(e²)`` against each hypothesis, e its
+            distance along the normal of the hypothesis's nearest visible rim point, τ a taper
+            to 0 at ``chamfer_radius`` px, ρ_c the edge ρ with σ = ``chamfer_sigma``: the
+            image's side of a chamfer distance, so that outline the model does not explain (a
+            limb the contours lost) pulls the nearest contour towards it. 0: off (the paper).
     """
 
     robust: str = "lorentzian"
@@ -126,6 +133,10 @@ class CostConfig:
     outline_sigma: float = 3.0
     outline_window: float = 24.0
     outline_samples: int = 25
+    chamfer_weight: float = 0.0
+    chamfer_sigma: float = 3.0
+    chamfer_radius: float = 30.0
+    chamfer_spacing: float = 4.0
 
 
 @dataclass
@@ -146,6 +157,9 @@ class EdgeBlock:
             rim point (K,): the signed distance to the foreground's outline, its coefficient
             w_s τ, and ρ_s at e_s² (with derivatives when linearised); the term is
             ½ Σ c_s ρ_s(e_s²) and shares ``rows`` with the edge term. Else None.
+        chamfer: with ``CostConfig.chamfer_weight`` and a foreground map: (k, e, c, Rho) per
+            matched outline point (M,): its rim point, signed distance, coefficient w_c τ and ρ_c
+            at e² (the term is ½ Σ c ρ_c(e²), on rim point k's ``rows``). Else None.
     """
 
     assoc: EdgeAssociation
@@ -155,6 +169,7 @@ class EdgeBlock:
     rim: RimPoints | None = None
     robust: Rho | None = None
     outline: tuple | None = None
+    chamfer: tuple | None = None
 
     @property
     def jacobian(self) -> torch.Tensor | None:
@@ -238,6 +253,7 @@ class Objective:
         self.evaluations = 0          # hypotheses evaluated so far (a pool of B counts B), for budgets
         self._fg_low = None           # the foreground map at the z-buffer's size (``silhouette_of``)
         self._outline_maps = None     # (1, 2, H, W) foreground and where it is known (``outline_weight``)
+        self._chamfer_points = None   # (Q, 2) the foreground's outline points (``chamfer_weight``)
         if x_prev is not None and features.has_flow:
             with torch.no_grad():
                 xp = x_prev.to(**kw)
@@ -463,7 +479,29 @@ class Objective:
                  "occluded": n_occ * cfg.k_occ * nu_node / N, "outside": n_out * nu_node / N}
         if outline is not None:
             terms["outline"] = outline / N
+        pts = self.chamfer_points() if cfg.chamfer_weight > 0 else None
+        if pts is not None:                      # the outline's points to their nearest rim points
+            kc, ec, tc = nearest_rim(pts, rim.uv, d, b, B, cfg.chamfer_radius)
+            Rc = self.rho(ec * ec, cfg.chamfer_sigma, cfg.nu, derivatives=linearize)
+            cc = cfg.chamfer_weight * tc
+            terms["chamfer"] = x.new_zeros(B).index_add_(0, b.index_select(0, kc), 0.5 * cc * Rc.rho) / N
+            edge_blk.chamfer = (kc, ec, cc, Rc)
         return terms, edge_blk
+
+    def chamfer_points(self) -> torch.Tensor | None:
+        """(Q, 2) the frame's foreground outline points (``image.outline_points``, away from
+        still pixels), in the model's dtype and device (made once; the foreground map is made on
+        the CPU by OpenCV); None without a foreground map."""
+        fg = self.features.foreground
+        if fg is None:
+            return None
+        if self._chamfer_points is None:
+            from ..image import outline_points
+            still = self.features.still
+            pts = outline_points(fg.detach().cpu().numpy(), None if still is None else still.cpu().numpy(),
+                                 self.cfg.chamfer_spacing)
+            self._chamfer_points = torch.from_numpy(pts).to(dtype=self.model.dtype, device=self.model.device)
+        return self._chamfer_points
 
     def outline_maps(self) -> torch.Tensor | None:
         """(1, 2, H, W) the frame's foreground probability and where it is known (0 where the

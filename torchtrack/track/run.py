@@ -234,7 +234,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    background: str | None = None, foreground_edges: bool = False,
                    init_pose_robust: float | None = None, joint_offsets: bool = True,
                    offset_floor: float | None = None, max_offset: float | None = None,
-                   silhouette: float | None = None, outline: float | None = None) -> dict:
+                   silhouette: float | None = None, outline: float | None = None,
+                   chamfer: float | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -291,6 +292,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``outline``: the weight of the outline term in the cost (``CostConfig.outline_weight``: each
     visible contour point pulled to the foreground's outline along its normal where the frames have
     a foreground map; None: the cost's own, 0, off; session 26 measured it mixed).
+    ``chamfer``: the weight of the chamfer term (``CostConfig.chamfer_weight``: the foreground's
+    outline points each pulling the nearest visible contour; None: the cost's own, 0, off).
     ``joint_offsets``: the reported joints (``joints3d``, ``joints2d``, the overlay's) carry offsets
     calibrated on the click frame, where each clicked joint of the frame's estimate is moved onto
     its click by a small 3D offset fixed in the part that carries it
@@ -360,6 +363,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                offset_floor),
               ("--silhouette", silhouette is None or (math.isfinite(silhouette) and silhouette >= 0), silhouette),
               ("--outline", outline is None or (math.isfinite(outline) and outline >= 0), outline),
+              ("--chamfer", chamfer is None or (math.isfinite(chamfer) and chamfer >= 0), chamfer),
               ("--max-offset", max_offset is None or (math.isfinite(max_offset) and max_offset >= 0), max_offset),
               ("--track-upright-sigma", track_upright_sigma is None or track_upright_sigma >= 0, track_upright_sigma),
               ("--max-size", isinstance(max_size, int) and max_size >= 0, max_size),
@@ -426,6 +430,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         cost = replace(cost, upright_sigma=track_upright_sigma)
     if outline is not None:
         cost = replace(cost, outline_weight=float(outline))
+    if chamfer is not None:
+        cost = replace(cost, chamfer_weight=float(chamfer))
     # the initialisation's cost: an arm's takes the tracking k, a body's keeps the defaults (k = 0.1)
     init_cost = CostConfig(k_occ=cost.k_occ) if kind == "arm" else None
     init_cfg = InitConfig(upright_sigma=upright_sigma, hold_proportions=proportions is not None, size=size_prior,
@@ -487,6 +493,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "arm_root": arm_root if kind == "arm" else None, "root_dynamics": root_dynamics,
                         "sample_metric": cfg.sample_metric, "min_joint_separation": cfg.min_joint_separation,
                         "silhouette": cfg.silhouette, "outline": cost.outline_weight,
+                        "chamfer": cost.chamfer_weight,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
                         "proportions": None if proportions is None else dict(proportions),
