@@ -912,6 +912,33 @@ def test_mht_silhouette_scores():
         assert torch.allclose(res.next_cost, want, atol=1e-5), (res.next_cost, want)
 
 
+def test_mht_chamfer_scores():
+    """``MHTConfig.chamfer_score`` w: the kept samples' scores are their edge-only costs plus w
+    times their chamfer term (``Objective.chamfer_of``, which equals the cost's own chamfer term at
+    ``CostConfig.chamfer_weight`` 1) where the frame has a foreground map, the edge-only costs alone
+    without one."""
+    from helpers import body_beside_scene
+
+    from torchtrack.cost import CostConfig, Objective
+    from torchtrack.image import compute_features
+    from torchtrack.track import MHTConfig, MultipleHypothesisTracker
+    cam, r, m, x0, f0, f1, aside = body_beside_scene(0.02, 0.7)
+    pool = x0.expand(3, -1).clone()
+    for bg in (r.background, None):
+        feats = compute_features(f1, f0, background=bg)
+        res = MultipleHypothesisTracker(m, cam, MHTConfig(hypotheses=3, directions=2, iterations=1, chamfer_score=0.5)
+                                        ).step(pool.clone(), feats, prev_pool=pool.clone())
+        obj = Objective(m, cam, feats)
+        ev = obj.evaluate(res.next_pool, edge_only=True)
+        ch = obj.chamfer_of(ev)
+        assert (ch is None) == (bg is None)
+        want = ev.cost if ch is None else ev.cost + 0.5 * ch
+        assert torch.allclose(res.next_cost, want, atol=1e-5), (res.next_cost, want)
+        if ch is not None:
+            on = Objective(m, cam, feats, CostConfig(chamfer_weight=1.0)).evaluate(res.next_pool, edge_only=True)
+            assert torch.allclose(on.terms["chamfer"], ch, atol=1e-7) and float(ch.min()) > 0
+
+
 def test_joint_offsets_report_a_body_at_its_own_joints(body_seq, tmp_path, capsys):
     """A body whose joint centres are not the model's: the body experiment's frames with its
     ground-truth joints (and the clicks with them) moved 6 cm, in a direction fixed in the part

@@ -243,6 +243,7 @@ def cmd_track(args) -> int:
                          pf_start=args.pf_start, max_size=args.max_size, size_prior=args.size_prior, aspect_sigma=args.aspect_sigma,
                          init_pose_robust=args.init_pose_robust, joint_offsets=args.joint_offsets == "on",
                          offset_floor=args.offset_floor, max_offset=args.max_offset, silhouette=args.silhouette, outline=args.outline, chamfer=args.chamfer,
+                         chamfer_score=args.chamfer_score,
                          sample_metric=args.sample_metric, min_joint_separation=args.min_joint_separation,
                          estimate=args.estimate, flow_proposal=args.flow_proposal, fb_relative=args.fb_relative,
                          flow_support=args.flow_support, flow_seen=args.flow_seen, trial_scales=args.trial_scales,
@@ -541,6 +542,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "each point of the foreground's outline costs W/2 rho(e^2), e its distance along the "
                         "normal of the nearest visible contour point within 30 px (default 0: off; measured "
                         "mixed, see the README)")
+    p.add_argument("--chamfer-score", type=float, default=None, metavar="W",
+                   help="mht scores its samples with W x the chamfer term too (each point of the foreground's "
+                        "outline to the sample's nearest contour) where the frames have a foreground map "
+                        "(default 1 for a body, 0 for an arm; 0: none)")
     p.add_argument("--joint-offsets", choices=("on", "off"), default="on",
                    help="on (default): the reported joints carry offsets calibrated on the click frame, each "
                         "clicked joint of that frame's estimate moved onto its click by a 3D offset fixed in "

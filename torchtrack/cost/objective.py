@@ -488,6 +488,20 @@ class Objective:
             edge_blk.chamfer = (kc, ec, cc, Rc)
         return terms, edge_blk
 
+    def chamfer_of(self, ev: CostResult) -> torch.Tensor | None:
+        """(B,) the chamfer term of an evaluation ``ev`` at weight 1, ``½ Σ τ ρ_c(e²) / N`` over
+        the foreground's outline points matched to each hypothesis's nearest rim point (as
+        ``CostConfig.chamfer_weight`` adds it to the cost), for scoring samples (``MHTConfig.
+        chamfer_score``); None without a foreground map."""
+        pts = self.chamfer_points()
+        a = ev.edge.assoc
+        if pts is None or a is None:
+            return None
+        B = ev.cost.shape[0]
+        k, e, w = nearest_rim(pts, a.uv, a.direction, a.batch, B, self.cfg.chamfer_radius)
+        r = self.rho(e * e, self.cfg.chamfer_sigma, self.cfg.nu, derivatives=False).rho
+        return ev.cost.new_zeros(B).index_add_(0, a.batch.index_select(0, k), 0.5 * w * r) / ev.n_nodes
+
     def chamfer_points(self) -> torch.Tensor | None:
         """(Q, 2) the frame's foreground outline points (``image.outline_points``, away from
         still pixels), in the model's dtype and device (made once; the foreground map is made on

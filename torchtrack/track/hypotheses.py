@@ -85,6 +85,9 @@ class MHTConfig:
     silhouette: float = 0.0      # w: the samples' scores add w × the silhouette mismatch (``Objective.silhouette_of``:
                                  # foreground left uncovered plus background covered) where the frame has a
                                  # foreground map (0: the edge-only score alone, as the paper)
+    chamfer_score: float = 0.0   # w: the samples' scores add w × the chamfer term (``Objective.chamfer_of``: the
+                                 # foreground's outline points to the nearest contour) where the frame has a
+                                 # foreground map (0: none; session 26)
 
 
 @dataclass
@@ -317,6 +320,10 @@ class MultipleHypothesisTracker:
             sil = obj.silhouette_of(ev)
             if sil is not None:
                 scores = scores + cfg.silhouette * sil
+        if cfg.chamfer_score > 0:
+            ch = obj.chamfer_of(ev)
+            if ch is not None:
+                scores = scores + cfg.chamfer_score * ch
         if cfg.flow_support > 0:                 # each optimum's parts' edge support, from the same scoring
             support = obj.support_of(ev)[:x.shape[0]] ** cfg.flow_support
         pts = m.joints(samples) if cfg.min_joint_separation > 0 else None

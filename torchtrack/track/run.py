@@ -154,6 +154,12 @@ MAX_OFFSET = 0.1
 # on the body experiment's seeds 3.13 / 3.28 / 3.39 px). An arm's model covers the arm alone, not the
 # person's foreground, so it scores without it.
 SILHOUETTE = {"human": 0.1, "arm": 0.0}
+# the weight of the chamfer term in mht's sample scores (``MHTConfig.chamfer_score``, ``Objective.
+# chamfer_of``: the foreground's outline points to each sample's nearest contour), per model kind
+# (session 26, README *Session 26*: over jittered clicks, 0 / 1 on the foreign bodies 6.99 / 6.67 px,
+# 46.3 / 51.6 % of frames under 5 px; on the body experiment's seeds 3.43 / 3.54 px, 85.2 / 84.8 %).
+# An arm's model covers the arm alone, so it scores without it, as without the silhouette.
+CHAMFER_SCORE = {"human": 1.0, "arm": 0.0}
 
 # whether the flow term keeps only the nodes the previous pose showed (``CostConfig.flow_seen``: a
 # node hidden there reads its occluder's flow at its previous image point), per model kind, for
@@ -235,7 +241,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    init_pose_robust: float | None = None, joint_offsets: bool = True,
                    offset_floor: float | None = None, max_offset: float | None = None,
                    silhouette: float | None = None, outline: float | None = None,
-                   chamfer: float | None = None) -> dict:
+                   chamfer: float | None = None, chamfer_score: float | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -294,6 +300,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     a foreground map; None: the cost's own, 0, off; session 26 measured it mixed).
     ``chamfer``: the weight of the chamfer term (``CostConfig.chamfer_weight``: the foreground's
     outline points each pulling the nearest visible contour; None: the cost's own, 0, off).
+    ``chamfer_score``: the weight of that term in mht's sample scores only (``MHTConfig.chamfer_score``,
+    ``Objective.chamfer_of``; default ``CHAMFER_SCORE`` per model kind, 1 for a body, 0 for an arm;
+    0: none).
     ``joint_offsets``: the reported joints (``joints3d``, ``joints2d``, the overlay's) carry offsets
     calibrated on the click frame, where each clicked joint of the frame's estimate is moved onto
     its click by a small 3D offset fixed in the part that carries it
@@ -364,6 +373,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--silhouette", silhouette is None or (math.isfinite(silhouette) and silhouette >= 0), silhouette),
               ("--outline", outline is None or (math.isfinite(outline) and outline >= 0), outline),
               ("--chamfer", chamfer is None or (math.isfinite(chamfer) and chamfer >= 0), chamfer),
+              ("--chamfer-score", chamfer_score is None or (math.isfinite(chamfer_score) and chamfer_score >= 0),
+               chamfer_score),
               ("--max-offset", max_offset is None or (math.isfinite(max_offset) and max_offset >= 0), max_offset),
               ("--track-upright-sigma", track_upright_sigma is None or track_upright_sigma >= 0, track_upright_sigma),
               ("--max-size", isinstance(max_size, int) and max_size >= 0, max_size),
@@ -446,7 +457,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     sample_metric=sample_metric or SAMPLE_METRIC_DEFAULTS[kind],
                     min_joint_separation=float(JOINT_SEPARATION_DEFAULTS[kind] if min_joint_separation is None
                                                else min_joint_separation),
-                    silhouette=float(SILHOUETTE[kind] if silhouette is None else silhouette))
+                    silhouette=float(SILHOUETTE[kind] if silhouette is None else silhouette),
+                    chamfer_score=float(CHAMFER_SCORE[kind] if chamfer_score is None else chamfer_score))
     if method == "single":
         cfg.hypotheses = 1
     particle = method in ("condensation", "apf")
@@ -492,7 +504,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "ftol": cfg.ftol,
                         "arm_root": arm_root if kind == "arm" else None, "root_dynamics": root_dynamics,
                         "sample_metric": cfg.sample_metric, "min_joint_separation": cfg.min_joint_separation,
-                        "silhouette": cfg.silhouette, "outline": cost.outline_weight,
+                        "silhouette": cfg.silhouette, "chamfer_score": cfg.chamfer_score, "outline": cost.outline_weight,
                         "chamfer": cost.chamfer_weight,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
@@ -506,13 +518,13 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "foreground_edges": bool(foreground_edges)}}
     if method == "css":
         out["settings"].update(samples=samples, css_scale=css_scale)
-        for key in (*OPTIMISER_SETTINGS, "silhouette"):   # CSS runs its own optimiser settings and scores
+        for key in (*OPTIMISER_SETTINGS, "silhouette", "chamfer_score"):   # CSS runs its own optimiser settings and scores
             out["settings"].pop(key)
     if particle:
         out["settings"].update(particles=pcfg.particles, layers=layers if method == "apf" else 1,
                                survival=survival, diffusion=diffusion, velocity=0.0, start=pf_start)
         for key in ("directions", "factor", "sample_metric", "min_joint_separation", "flow_support", "silhouette",
-                    *OPTIMISER_SETTINGS):                         # mht's (and single's) alone
+                    "chamfer_score", *OPTIMISER_SETTINGS):                         # mht's (and single's) alone
             out["settings"].pop(key)
     out["evaluations_per_frame"] = []
     writer = None
