@@ -20,8 +20,6 @@ Prints one line per pose and frame.
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 
 import numpy as np
 
@@ -36,23 +34,16 @@ def main() -> None:
     args = ap.parse_args()
     import torch
 
-    from torchtrack import BodyModel
+    from kept_run import load_kept
+
     from torchtrack.cost import Objective
-    from torchtrack.data.sequence import Sequence
     from torchtrack.ik import fit_joints_2d
     from torchtrack.image import FeatureConfig, compute_features
     from torchtrack.optim import OptimOptions
     from torchtrack.track.run import FLOW_DEFAULTS, SILHOUETTE, scene_background, still_body, tracking_cost
-    d = Path(args.dir)
-    res = json.loads((d / "result" / f"{args.name}.json").read_text())
-    seq = Sequence(d / "seq" / args.name)
-    gt = json.loads((d / "seq" / args.name / "gt.json").read_text())
-    m = BodyModel(res["model"])
-    L = m.layout
-    kind = "arm" if m.name.startswith("arm") else "human"
-    X = torch.tensor(res["parameters"]["values"], dtype=m.dtype)
+    run = load_kept(args.dir, args.name)
+    res, seq, gt, m, L, kind, X, cam = run.res, run.seq, run.gt, run.model, run.layout, run.kind, run.X, run.cam
     first = res["frames"][0]
-    cam, _ = seq.camera.gravity_aligned()
     frames = [int(f) for f in args.frames.split(",")]
     watch = args.joints.split(",")
     cols = torch.tensor([any(j.startswith(n + "_") for n in watch) for j in L.names]) & L.mask("x_a")

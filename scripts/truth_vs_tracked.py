@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import argparse
 import ast
-import json
-from pathlib import Path
 
 import numpy as np
 
@@ -39,24 +37,18 @@ def main() -> None:
     args = ap.parse_args()
     import torch
 
-    from torchtrack import BodyModel
+    from kept_run import load_kept
+
     from torchtrack.cost import Objective
-    from torchtrack.data.sequence import Sequence
     from torchtrack.image import FeatureConfig, compute_features
     from torchtrack.ik import fit_joints_3d
     from torchtrack.optim import BodyProblem, OptimOptions, minimize
     from torchtrack.track.run import FLOW_DEFAULTS, tracking_cost
-    d = Path(args.dir)
-    res = json.loads((d / "result" / f"{args.name}.json").read_text())
-    seq = Sequence(d / "seq" / args.name)
-    gt = json.loads((d / "seq" / args.name / "gt.json").read_text())
-    m = BodyModel(res["model"])
-    L = m.layout
-    kind = "arm" if m.name.startswith("arm") else "human"
+    run = load_kept(args.dir, args.name)
+    seq, gt, m, L, kind, X = run.seq, run.gt, run.model, run.layout, run.kind, run.X
     frames = [int(f) for f in args.frames.split(",")]
-    X = torch.tensor(res["parameters"]["values"], dtype=m.dtype)
     names = [n for n in m.joint_names if n in gt["joints"]]
-    cam, _ = seq.camera.gravity_aligned()
+    cam = run.cam
     J = torch.tensor(np.array(gt["joints3d"])[:, [gt["joints"].index(n) for n in names]], dtype=m.dtype)
     J = (J - cam.t.to(J)) @ cam.R.to(J)                          # camera coordinates → the tracking world
     need = sorted(set(frames + [f - 1 for f in frames]))

@@ -888,13 +888,24 @@ def test_outline_search_finds_a_disc_boundary_and_skips_gaps_and_unknown_pixels(
     assert (sm.weight[keep] > 0).all() and float(sm.weight[~keep].abs().max()) == 0.0
 
 
-def test_outline_term_and_its_gradient():
-    """``CostConfig.outline_weight``: off (0, the default) the cost has no outline term and is
-    what it was; on, over a frame rendered against a known empty scene, it adds
-    ½ w τ ρ(e²) per matched rim point, a pose with the left arm swung out costs more in it than
-    the true pose, and its share of BodyProblem.linearize's gradient equals the finite
-    differences of ½ Σ c ρ(e(x)²) / N with e(x) = dᵀ(target − uv(x)) and the targets held (as
-    the optimiser holds every association within an iteration); float64."""
+def _term_rows(edge, term: str):
+    """The rows of a foreground term's block (``EdgeBlock.outline`` or ``.chamfer``): the rim
+    point of each (k), its signed distance e, coefficient c and ρ."""
+    if term == "outline":
+        e, c, R = edge.outline
+        return torch.arange(e.shape[0]), e, c, R
+    return edge.chamfer
+
+
+@pytest.mark.parametrize("term", ["outline", "chamfer"])
+def test_foreground_term_and_its_gradient(term):
+    """``CostConfig.outline_weight`` and ``chamfer_weight``: off (0, the default) the cost has no
+    such term and is what it was; on, over a frame rendered against a known empty scene, it adds
+    ½ w τ ρ(e²) per matched rim point (outline) or outline point (chamfer), a pose with the left
+    arm swung out costs more in it than the true pose, and its share of BodyProblem.linearize's
+    gradient equals the finite differences of ½ Σ c ρ(e(x)²) / N with e(x) = dᵀ(target − uv(x)),
+    the targets and matches held (as the optimiser holds every association within an
+    iteration); float64."""
     from helpers import body_beside_scene
     cam, r, m, x0, f0, f1, aside = body_beside_scene(0.0, 0.6)
     feats = compute_features(f0, None, background=r.background)
@@ -902,46 +913,49 @@ def test_outline_term_and_its_gradient():
     arm = x0.clone()
     arm[L.index("l_shoulder_abd")] += 0.4
     X = torch.stack([x0, arm])
+    weight = f"{term}_weight"
     off = Objective(m, cam, feats).evaluate(X, edge_only=True)
-    on = Objective(m, cam, feats, CostConfig(outline_weight=1.0)).evaluate(X, edge_only=True)
-    assert "outline" not in off.terms and off.edge.outline is None
-    assert torch.allclose(on.cost - on.terms["outline"], off.cost, atol=1e-6)
-    t = on.terms["outline"]
+    on_obj = Objective(m, cam, feats, CostConfig(**{weight: 1.0}))
+    on = on_obj.evaluate(X, edge_only=True)
+    assert term not in off.terms and getattr(off.edge, term) is None
+    assert torch.allclose(on.cost - on.terms[term], off.cost, atol=1e-6)
+    t = on.terms[term]
     assert float(t[1]) > float(t[0]) > 0, t
-    es, cs, Rs = on.edge.outline
-    n = m.n_nodes
-    by_hand = torch.zeros(2).index_add_(0, on.edge.rim.batch, 0.5 * cs * Rs.rho) / n
+    k, e, c, R = _term_rows(on.edge, term)
+    by_hand = torch.zeros(2).index_add_(0, on.edge.rim.batch[k], 0.5 * c * R.rho) / m.n_nodes
     assert torch.allclose(by_hand, t, atol=1e-7)
+    if term == "chamfer":
+        assert on_obj.chamfer_points().shape[0] > 20
     # the gradient, float64, associations held
     m64 = BodyModel("human", dtype=torch.float64)
     cam64 = cam.to(dtype=torch.float64)
     free = L.mask("x_a")
     x = arm.double()[None]
-    objs = [Objective(m64, cam64, feats, CostConfig(outline_weight=w)) for w in (0.0, 1.0)]
+    objs = [Objective(m64, cam64, feats, CostConfig(**{weight: w})) for w in (0.0, 1.0)]
     (_, g0, _), (_, g1, _) = (BodyProblem(o).linearize(x, free) for o in objs)
     res = objs[1].evaluate(x, linearize=True, cols=free)
     rim, a = res.edge.rim, res.edge.assoc
-    es, cs, Rs = res.edge.outline
-    tgt = a.uv + es.unsqueeze(-1) * a.direction
+    k, e, c, R = _term_rows(res.edge, term)
+    tgt = a.uv[k] + e.unsqueeze(-1) * a.direction[k]
     tt = rim.t.unsqueeze(-1)
-    rho = objs[1].rho
-    cfg = objs[1].cfg
+    rho, cfg = objs[1].rho, objs[1].cfg
+    sigma = getattr(cfg, f"{term}_sigma")
 
     def held(xx):
         uvn = cam64.project(m64(xx).nodes)[0][0]
-        uvr = (1 - tt) * uvn[rim.node_a] + tt * uvn[rim.node_b]
-        e = (a.direction * (tgt - uvr)).sum(-1)
-        return float((0.5 * cs * rho(e * e, cfg.outline_sigma, cfg.nu, derivatives=False).rho).sum()) / m64.n_nodes
+        uvr = ((1 - tt) * uvn[rim.node_a] + tt * uvn[rim.node_b])[k]
+        ee = (a.direction[k] * (tgt - uvr)).sum(-1)
+        return float((0.5 * c * rho(ee * ee, sigma, cfg.nu, derivatives=False).rho).sum()) / m64.n_nodes
 
-    assert float(cs.abs().sum()) > 0
+    assert float(c.abs().sum()) > 0
     h = 1e-6
     idx = torch.nonzero(free).squeeze(1)
-    for k in range(0, idx.numel(), 3):
+    for j in range(0, idx.numel(), 3):
         xp, xm = x.clone(), x.clone()
-        xp[0, idx[k]] += h
-        xm[0, idx[k]] -= h
+        xp[0, idx[j]] += h
+        xm[0, idx[j]] -= h
         fd = (held(xp) - held(xm)) / (2 * h)
-        assert abs(float(g1[0, k] - g0[0, k]) - fd) < 1e-6 + 1e-4 * abs(fd), (L.names[int(idx[k])], float(g1[0, k] - g0[0, k]), fd)
+        assert abs(float(g1[0, j] - g0[0, j]) - fd) < 1e-6 + 1e-4 * abs(fd), (L.names[int(idx[j])], float(g1[0, j] - g0[0, j]), fd)
 
 
 def test_nearest_rim_matches_brute_force_and_outline_points_follow_the_blob():
@@ -990,56 +1004,3 @@ def test_nearest_rim_matches_brute_force_and_outline_points_follow_the_blob():
     ps = outline_points(fg, still, spacing=4.0)
     assert len(ps) < len(p) and (ps[:, 0] >= 43).all()
     assert outline_points(np.zeros((80, 100), np.float32)).shape == (0, 2)
-
-
-def test_chamfer_term_and_its_gradient():
-    """``CostConfig.chamfer_weight``: off, no term; on, over a frame rendered against a known empty
-    scene, the term is ½ Σ w τ ρ(e²) / N over the matched outline points, a pose with the left arm
-    swung out costs more in it than the true pose, and its share of ``BodyProblem.linearize``'s
-    gradient equals finite differences with the outline points' rim points and the targets held;
-    float64."""
-    from helpers import body_beside_scene
-    cam, r, m, x0, f0, f1, aside = body_beside_scene(0.0, 0.6)
-    feats = compute_features(f0, None, background=r.background)
-    L = m.layout
-    arm = x0.clone()
-    arm[L.index("l_shoulder_abd")] += 0.4
-    X = torch.stack([x0, arm])
-    off = Objective(m, cam, feats).evaluate(X, edge_only=True)
-    on_obj = Objective(m, cam, feats, CostConfig(chamfer_weight=1.0))
-    on = on_obj.evaluate(X, edge_only=True)
-    assert "chamfer" not in off.terms and off.edge.chamfer is None
-    assert torch.allclose(on.cost - on.terms["chamfer"], off.cost, atol=1e-6)
-    t = on.terms["chamfer"]
-    assert float(t[1]) > float(t[0]) > 0, t
-    kc, ec, cc, Rc = on.edge.chamfer
-    by_hand = torch.zeros(2).index_add_(0, on.edge.rim.batch[kc], 0.5 * cc * Rc.rho) / m.n_nodes
-    assert torch.allclose(by_hand, t, atol=1e-7)
-    assert on_obj.chamfer_points().shape[0] > 20
-    m64 = BodyModel("human", dtype=torch.float64)
-    cam64 = cam.to(dtype=torch.float64)
-    free = L.mask("x_a")
-    x = arm.double()[None]
-    objs = [Objective(m64, cam64, feats, CostConfig(chamfer_weight=w)) for w in (0.0, 1.0)]
-    (_, g0, _), (_, g1, _) = (BodyProblem(o).linearize(x, free) for o in objs)
-    res = objs[1].evaluate(x, linearize=True, cols=free)
-    rim, a = res.edge.rim, res.edge.assoc
-    kc, ec, cc, Rc = res.edge.chamfer
-    tgt = a.uv[kc] + ec.unsqueeze(-1) * a.direction[kc]
-    tt = rim.t.unsqueeze(-1)
-    rho, cfg = objs[1].rho, objs[1].cfg
-
-    def held(xx):
-        uvn = cam64.project(m64(xx).nodes)[0][0]
-        uvr = ((1 - tt) * uvn[rim.node_a] + tt * uvn[rim.node_b])[kc]
-        e = (a.direction[kc] * (tgt - uvr)).sum(-1)
-        return float((0.5 * cc * rho(e * e, cfg.chamfer_sigma, cfg.nu, derivatives=False).rho).sum()) / m64.n_nodes
-
-    h = 1e-6
-    idx = torch.nonzero(free).squeeze(1)
-    for k in range(0, idx.numel(), 3):
-        xp, xm = x.clone(), x.clone()
-        xp[0, idx[k]] += h
-        xm[0, idx[k]] -= h
-        fd = (held(xp) - held(xm)) / (2 * h)
-        assert abs(float(g1[0, k] - g0[0, k]) - fd) < 1e-6 + 1e-4 * abs(fd), (L.names[int(idx[k])], float(g1[0, k] - g0[0, k]), fd)

@@ -889,34 +889,13 @@ def test_lineage_estimate(body_seq):
         track_sequence(body_seq, frames="0:2", estimate="best", progress=False)
 
 
-def test_mht_silhouette_scores():
-    """``MHTConfig.silhouette`` w: the kept samples' scores are their edge-only costs plus w times
-    their silhouette mismatch (``Objective.silhouette_of``) where the frame has a foreground map,
-    the edge-only costs alone without one."""
-    from helpers import body_beside_scene
-
-    from torchtrack.cost import Objective
-    from torchtrack.image import compute_features
-    from torchtrack.track import MHTConfig, MultipleHypothesisTracker
-    cam, r, m, x0, f0, f1, aside = body_beside_scene(0.02, 0.7)
-    pool = x0.expand(3, -1).clone()
-    for bg in (r.background, None):
-        feats = compute_features(f1, f0, background=bg)
-        res = MultipleHypothesisTracker(m, cam, MHTConfig(hypotheses=3, directions=2, iterations=1, silhouette=0.5)
-                                        ).step(pool.clone(), feats, prev_pool=pool.clone())
-        obj = Objective(m, cam, feats)
-        ev = obj.evaluate(res.next_pool, edge_only=True)
-        sil = obj.silhouette_of(ev)
-        assert (sil is None) == (bg is None)
-        want = ev.cost if sil is None else ev.cost + 0.5 * sil
-        assert torch.allclose(res.next_cost, want, atol=1e-5), (res.next_cost, want)
-
-
-def test_mht_chamfer_scores():
-    """``MHTConfig.chamfer_score`` w: the kept samples' scores are their edge-only costs plus w
-    times their chamfer term (``Objective.chamfer_of``, which equals the cost's own chamfer term at
-    ``CostConfig.chamfer_weight`` 1) where the frame has a foreground map, the edge-only costs alone
-    without one."""
+@pytest.mark.parametrize("score", ["silhouette", "chamfer_score"])
+def test_mht_foreground_scores(score):
+    """``MHTConfig.silhouette`` and ``chamfer_score`` w: the kept samples' scores are their
+    edge-only costs plus w times their silhouette mismatch (``Objective.silhouette_of``) or their
+    chamfer term (``Objective.chamfer_of``, which equals the cost's own chamfer term at
+    ``CostConfig.chamfer_weight`` 1) where the frame has a foreground map, the edge-only costs
+    alone without one."""
     from helpers import body_beside_scene
 
     from torchtrack.cost import CostConfig, Objective
@@ -926,17 +905,17 @@ def test_mht_chamfer_scores():
     pool = x0.expand(3, -1).clone()
     for bg in (r.background, None):
         feats = compute_features(f1, f0, background=bg)
-        res = MultipleHypothesisTracker(m, cam, MHTConfig(hypotheses=3, directions=2, iterations=1, chamfer_score=0.5)
+        res = MultipleHypothesisTracker(m, cam, MHTConfig(hypotheses=3, directions=2, iterations=1, **{score: 0.5})
                                         ).step(pool.clone(), feats, prev_pool=pool.clone())
         obj = Objective(m, cam, feats)
         ev = obj.evaluate(res.next_pool, edge_only=True)
-        ch = obj.chamfer_of(ev)
-        assert (ch is None) == (bg is None)
-        want = ev.cost if ch is None else ev.cost + 0.5 * ch
+        extra = obj.silhouette_of(ev) if score == "silhouette" else obj.chamfer_of(ev)
+        assert (extra is None) == (bg is None)
+        want = ev.cost if extra is None else ev.cost + 0.5 * extra
         assert torch.allclose(res.next_cost, want, atol=1e-5), (res.next_cost, want)
-        if ch is not None:
+        if extra is not None and score == "chamfer_score":
             on = Objective(m, cam, feats, CostConfig(chamfer_weight=1.0)).evaluate(res.next_pool, edge_only=True)
-            assert torch.allclose(on.terms["chamfer"], ch, atol=1e-7) and float(ch.min()) > 0
+            assert torch.allclose(on.terms["chamfer"], extra, atol=1e-7) and float(extra.min()) > 0
 
 
 def test_joint_offsets_report_a_body_at_its_own_joints(body_seq, tmp_path, capsys):

@@ -479,28 +479,34 @@ class Objective:
                  "occluded": n_occ * cfg.k_occ * nu_node / N, "outside": n_out * nu_node / N}
         if outline is not None:
             terms["outline"] = outline / N
-        pts = self.chamfer_points() if cfg.chamfer_weight > 0 else None
-        if pts is not None:                      # the outline's points to their nearest rim points
-            kc, ec, tc = nearest_rim(pts, rim.uv, d, b, B, cfg.chamfer_radius)
-            Rc = self.rho(ec * ec, cfg.chamfer_sigma, cfg.nu, derivatives=linearize)
-            cc = cfg.chamfer_weight * tc
-            terms["chamfer"] = x.new_zeros(B).index_add_(0, b.index_select(0, kc), 0.5 * cc * Rc.rho) / N
-            edge_blk.chamfer = (kc, ec, cc, Rc)
+        if cfg.chamfer_weight > 0:               # the outline's points to their nearest rim points
+            ch = self._chamfer(rim.uv, d, b, B, N, cfg.chamfer_weight, linearize)
+            if ch is not None:
+                terms["chamfer"], edge_blk.chamfer = ch
         return terms, edge_blk
+
+    def _chamfer(self, uv, direction, batch, B: int, N: int, weight: float, derivatives: bool):
+        """The chamfer term (``CostConfig.chamfer_weight``) at ``weight`` of rim points uv,
+        direction (K, 2) of hypotheses batch (K,) in a pool of B: its value (B,) (divided by N)
+        and the block ``EdgeBlock.chamfer`` (k, e, c, Rho); None without a foreground map."""
+        pts = self.chamfer_points()
+        if pts is None:
+            return None
+        cfg = self.cfg
+        k, e, w = nearest_rim(pts, uv, direction, batch, B, cfg.chamfer_radius)
+        R = self.rho(e * e, cfg.chamfer_sigma, cfg.nu, derivatives=derivatives)
+        c = weight * w
+        value = uv.new_zeros(B).index_add_(0, batch.index_select(0, k), 0.5 * c * R.rho) / N
+        return value, (k, e, c, R)
 
     def chamfer_of(self, ev: CostResult) -> torch.Tensor | None:
         """(B,) the chamfer term of an evaluation ``ev`` at weight 1, ``½ Σ τ ρ_c(e²) / N`` over
         the foreground's outline points matched to each hypothesis's nearest rim point (as
         ``CostConfig.chamfer_weight`` adds it to the cost), for scoring samples (``MHTConfig.
         chamfer_score``); None without a foreground map."""
-        pts = self.chamfer_points()
         a = ev.edge.assoc
-        if pts is None or a is None:
-            return None
-        B = ev.cost.shape[0]
-        k, e, w = nearest_rim(pts, a.uv, a.direction, a.batch, B, self.cfg.chamfer_radius)
-        r = self.rho(e * e, self.cfg.chamfer_sigma, self.cfg.nu, derivatives=False).rho
-        return ev.cost.new_zeros(B).index_add_(0, a.batch.index_select(0, k), 0.5 * w * r) / ev.n_nodes
+        ch = None if a is None else self._chamfer(a.uv, a.direction, a.batch, ev.cost.shape[0], ev.n_nodes, 1.0, False)
+        return None if ch is None else ch[0]
 
     def chamfer_points(self) -> torch.Tensor | None:
         """(Q, 2) the frame's foreground outline points (``image.outline_points``, away from
