@@ -1004,3 +1004,92 @@ def test_nearest_rim_matches_brute_force_and_outline_points_follow_the_blob():
     ps = outline_points(fg, still, spacing=4.0)
     assert len(ps) < len(p) and (ps[:, 0] >= 43).all()
     assert outline_points(np.zeros((80, 100), np.float32)).shape == (0, 2)
+
+
+def test_background_distance_is_the_distance_to_the_filled_foreground():
+    """``image.background_distance``: off a square foreground with a hole, the exact Euclidean
+    distance to the square (0 on it and in its hole: the outline is filled), its central
+    differences a unit vector pointing away from the square's side; still pixels count as
+    foreground; no foreground at all gives zeros."""
+    from torchtrack.image import background_distance
+    H, W = 60, 80
+    fg = np.zeros((H, W), np.float32)
+    fg[20:40, 30:50] = 0.9
+    fg[27:33, 37:43] = 0.1                                     # a hole inside the person
+    d = background_distance(fg)
+    assert d.shape == (H, W, 3) and d.dtype == np.float32
+    yy, xx = np.mgrid[0:H, 0:W]
+    dx = np.maximum(np.maximum(30 - xx, xx - 49), 0)
+    dy = np.maximum(np.maximum(20 - yy, yy - 39), 0)
+    truth = np.sqrt(dx ** 2 + dy ** 2)
+    assert np.abs(d[..., 0] - truth).max() < 0.05
+    assert d[27:33, 37:43, 0].max() == 0.0
+    # left of the square, away from its corners: the gradient is (−1, 0)
+    assert np.allclose(d[25:35, 5:25, 1], -1.0, atol=1e-5) and np.allclose(d[25:35, 5:25, 2], 0.0, atol=1e-5)
+    still = np.zeros((H, W), bool)
+    still[20:40, 0:10] = True
+    ds = background_distance(fg, still)
+    assert ds[20:40, 0:10, 0].max() == 0.0 and ds[30, 15, 0] == pytest.approx(6.0, abs=0.05)
+    assert not background_distance(np.zeros((H, W), np.float32)).any()
+
+
+def test_spill_term_and_its_gradient():
+    """``CostConfig.spill_weight``: off (0, the default) the cost has no spill term; on, over a
+    frame rendered against a known empty scene, it adds ½ w ρ(D²) / N over the visible interior
+    nodes (D sampled from ``Objective.spill_maps``), the left arm swung out onto the background
+    costs more than the true pose, the pose moved aside much more, and the edge-only cost is
+    unchanged. Its share of BodyProblem.linearize's gradient equals the finite differences of
+    ½ Σ w ρ(D̃(uv(x))²) / N, D̃ the distance map's first-order expansion about each node's image
+    point (the maps' own gradient, as the optimiser linearises it), the node set held; float64."""
+    from helpers import body_beside_scene
+    cam, r, m, x0, f0, f1, aside = body_beside_scene(0.0, 0.6)
+    feats = compute_features(f0, None, background=r.background)
+    L = m.layout
+    arm = x0.clone()
+    arm[L.index("l_shoulder_abd")] += 0.5
+    X = torch.stack([x0, arm, aside])
+    off = Objective(m, cam, feats).evaluate(X)
+    on_obj = Objective(m, cam, feats, CostConfig(spill_weight=1.0))
+    on = on_obj.evaluate(X)
+    assert "spill" not in off.terms and off.spill is None
+    assert torch.allclose(on.cost - on.terms["spill"], off.cost, atol=1e-6)
+    assert torch.equal(on_obj.evaluate(X, edge_only=True).cost, Objective(m, cam, feats).evaluate(X, edge_only=True).cost)
+    t = on.terms["spill"]
+    assert float(t[2]) > float(t[1]) > float(t[0]) >= 0, t
+    assert float(t[0]) < 0.2 * float(t[1])
+    S = on.spill
+    uv = cam.project(m(X).nodes)[0]
+    D = feats.sample(on_obj.spill_maps(), uv[S.batch, S.node])[:, 0]
+    assert torch.allclose(S.residual, D)
+    rho, cfg = on_obj.rho, on_obj.cfg
+    by_hand = torch.zeros(3).index_add_(0, S.batch, 0.5 * rho(D * D, cfg.spill_sigma, cfg.nu).rho) / m.n_nodes
+    assert torch.allclose(by_hand, t, atol=1e-7)
+    # the gradient, float64, the nodes and the map's linearisation held
+    m64 = BodyModel("human", dtype=torch.float64)
+    cam64 = cam.to(dtype=torch.float64)
+    free = L.mask("x_a")
+    x = arm.double()[None]
+    objs = [Objective(m64, cam64, feats, CostConfig(spill_weight=w)) for w in (0.0, 1.0)]
+    (_, g0, _), (_, g1, _) = (BodyProblem(o).linearize(x, free) for o in objs)
+    S = objs[1].evaluate(x, linearize=True, cols=free).spill
+    assert S.batch.numel() > 100 and float(S.residual.max()) > 5
+    uv0 = cam64.project(m64(x).nodes)[0][0][S.node]
+    smp = feats.sample(objs[1].spill_maps(), uv0)
+    D0, G0 = smp[:, 0], smp[:, 1:]
+
+    def held(xx):
+        uvn = cam64.project(m64(xx).nodes)[0][0][S.node]
+        Dl = D0 + ((uvn - uv0) * G0).sum(-1)
+        return float((0.5 * rho(Dl * Dl, cfg.spill_sigma, cfg.nu, derivatives=False).rho).sum()) / m64.n_nodes
+
+    h = 1e-6
+    idx = torch.nonzero(free).squeeze(1)
+    moved = 0
+    for j in range(0, idx.numel(), 2):
+        xp, xm = x.clone(), x.clone()
+        xp[0, idx[j]] += h
+        xm[0, idx[j]] -= h
+        fd = (held(xp) - held(xm)) / (2 * h)
+        moved += abs(fd) > 1e-6
+        assert abs(float(g1[0, j] - g0[0, j]) - fd) < 1e-7 + 1e-4 * abs(fd), (L.names[int(idx[j])], float(g1[0, j] - g0[0, j]), fd)
+    assert moved >= 3

@@ -976,6 +976,18 @@ def test_joint_offsets_report_a_body_at_its_own_joints(body_seq, tmp_path, capsy
     _rejects_bad_values(body_seq, tmp_path, capsys, "--silhouette", ("-1", "nan"))
 
 
+def test_foreground_term_options(body_seq, tmp_path, capsys):
+    """``track --outline``, ``--chamfer``, ``--chamfer-score`` and ``--spill`` reach the cost and
+    mht's settings and are recorded; a negative or NaN weight is one clear error each."""
+    from torchtrack.track.run import track_sequence
+    res = track_sequence(body_seq, frames="0:2", iterations=2, progress=False, spill=0.5, outline=0.0,
+                         chamfer=0.0, chamfer_score=0.5)
+    st = res["settings"]
+    assert (st["spill"], st["outline"], st["chamfer"], st["chamfer_score"]) == (0.5, 0.0, 0.0, 0.5)
+    for option in ("--outline", "--chamfer", "--chamfer-score", "--spill"):
+        _rejects_bad_values(body_seq, tmp_path, capsys, option, ("-1", "nan"))
+
+
 def test_arm_root_options(body_seq, tmp_path, capsys):
     """``track --model arm --arm-root``: ``fixed`` (the paper's 7-DOF arm) holds the root after the
     initialisation, ``translate`` tracks the shoulder's position but not the torso's orientation,

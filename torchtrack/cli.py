@@ -242,7 +242,7 @@ def cmd_track(args) -> int:
                          proportions=_proportions(args.proportions), proportions_source=args.proportions,
                          pf_start=args.pf_start, max_size=args.max_size, size_prior=args.size_prior, aspect_sigma=args.aspect_sigma,
                          init_pose_robust=args.init_pose_robust, joint_offsets=args.joint_offsets == "on",
-                         offset_floor=args.offset_floor, max_offset=args.max_offset, silhouette=args.silhouette, outline=args.outline, chamfer=args.chamfer,
+                         offset_floor=args.offset_floor, max_offset=args.max_offset, silhouette=args.silhouette, outline=args.outline, chamfer=args.chamfer, spill=args.spill,
                          chamfer_score=args.chamfer_score,
                          sample_metric=args.sample_metric, min_joint_separation=args.min_joint_separation,
                          estimate=args.estimate, flow_proposal=args.flow_proposal, fb_relative=args.fb_relative,
@@ -537,6 +537,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="weight of the outline term (beyond the paper): where the frames have a foreground map, "
                         "each visible contour point also costs W/2 rho(e^2), e its distance along the normal to the "
                         "foreground's outline within 24 px (default 0: off; measured mixed, see the README)")
+    p.add_argument("--spill", type=float, default=None, metavar="W",
+                   help="weight of the spill term (beyond the paper): where the frames have a foreground map, "
+                        "each visible interior node also costs W/2 rho(D^2), D its distance in pixels to the "
+                        "foreground (0 on it), so that a limb drawn over the background is pushed back onto "
+                        "the person (default 0: off)")
     p.add_argument("--chamfer", type=float, default=None, metavar="W",
                    help="weight of the chamfer term (beyond the paper): where the frames have a foreground map, "
                         "each point of the foreground's outline costs W/2 rho(e^2), e its distance along the "

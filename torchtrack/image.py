@@ -435,6 +435,30 @@ def outline_points(foreground: np.ndarray, still: np.ndarray | None = None, spac
     return p
 
 
+def background_distance(foreground: np.ndarray, still: np.ndarray | None = None) -> np.ndarray:
+    """(H, W, 3) float32: the distance (px) from each pixel to the nearest foreground pixel, and its
+    x and y derivatives (central differences), for ``CostConfig.spill_weight``.
+
+    The foreground is ``foreground`` > ½ with each outer outline filled (a hole the map leaves inside
+    the person, where the body's colour matches the scene's, is not background), and the ``still``
+    (H, W) bool pixels, where the map cannot tell a body that stood still from the scene
+    (``FrameFeatures.still``): there the distance is 0, no information rather than a push. The
+    distance is 0 on the foreground and grows by 1 px per pixel off it (OpenCV's exact Euclidean
+    distance transform); no foreground at all gives zeros (nothing to pull towards)."""
+    mask = (foreground > 0.5).astype(np.uint8)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if contours:
+        cv2.drawContours(mask, contours, -1, 1, thickness=cv2.FILLED)
+    if still is not None:
+        mask[still] = 1
+    if not mask.any():
+        return np.zeros(mask.shape + (3,), np.float32)
+    d = cv2.distanceTransform(1 - mask, cv2.DIST_L2, cv2.DIST_MASK_PRECISE).astype(np.float32)
+    dx = cv2.filter2D(d, -1, _CENTRAL, borderType=cv2.BORDER_REPLICATE)
+    dy = cv2.filter2D(d, -1, _CENTRAL.T, borderType=cv2.BORDER_REPLICATE)
+    return np.dstack([d, dx, dy])
+
+
 def compute_features(image: np.ndarray, prev: np.ndarray | None = None,
                      config: FeatureConfig | None = None, background: np.ndarray | None = None,
                      prev_foreground: torch.Tensor | None = None) -> FrameFeatures:

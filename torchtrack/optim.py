@@ -352,8 +352,8 @@ class BodyProblem:
     """The image cost of ``torchtrack.cost.Objective`` as an optimisation problem.
 
     g and H are assembled from the objective's linearised blocks (eqs. 8–10): per edge candidate
-    ``½ π ρ(e²)`` with the rim point's Jacobian, per interior node ``½ κ ρ_f(|Δr|²)``, plus the
-    prior; the association is re-made at every linearisation and held fixed in between.
+    ``½ π ρ(e²)`` with the rim point's Jacobian, per interior node ``½ κ ρ_f(|Δr|²)`` (and, with
+    ``CostConfig.spill_weight``, ``½ w_b ρ_b(D²)``), plus the prior; the association is re-made at every linearisation and held fixed in between.
     """
 
     autograd_free = True                       # analytic derivatives: ``minimize`` runs it in inference mode
@@ -425,6 +425,17 @@ class BodyProblem:
                 rows = torch.stack([Jf[:, 0], Jf[:, 1], Jr], 1).reshape(-1, F)
                 w = torch.stack([w1, w1, w3], 1).reshape(-1)
                 H = H + weighted_gram(Fl.batch.repeat_interleave(3), rows, w, B)
+        Sb = res.spill
+        if Sb is not None and Sb.rows is not None and Sb.batch.numel():
+            R, e = Sb.robust, Sb.residual                           # ½ w ρ_b(D²): scalar rows ∂D/∂x
+            gs = Sb.coeff * R.d1 * e
+            hs = Sb.coeff * (R.d1 + 2 * R.d2 * e * e).clamp_min(0)
+            if isinstance(Sb.rows, RigidRows):
+                gb, Hb = Sb.rows.gradient_hessian(gs, hs)
+                g, H = g + gb, H + Hb
+            else:
+                g.index_add_(0, Sb.batch, Sb.rows * gs[:, None])
+                H = H + weighted_gram(Sb.batch, Sb.rows, hs, B)
         g, H = g / N, H / N
         gp, hp = res.prior_derivatives
         fidx = self._free_index(free, x.device)

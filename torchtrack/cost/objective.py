@@ -105,6 +105,14 @@ class CostConfig:
             to 0 at ``chamfer_radius`` px, ρ_c the edge ρ with σ = ``chamfer_sigma``: the
             image's side of a chamfer distance, so that outline the model does not explain (a
             limb the contours lost) pulls the nearest contour towards it. 0: off (the paper).
+        spill_weight: w_b > 0 (beyond the paper; session 27): where the frame has a foreground
+            map, every visible interior node also costs ``½ w_b ρ_b(D²)``, D its distance (px) to
+            the foreground (``image.background_distance``: 0 on it, outlines filled, still pixels
+            counted as foreground), ρ_b the edge ρ with σ = ``spill_sigma``. One-sided: it pushes
+            the model's inside back onto the person where it spilled onto the background (a limb
+            drawn over clutter), and never pulls the model to fill the person's outline, so a
+            body thinner than the person (loose clothes, another body) costs nothing. 0: off.
+        spill_sigma: σ (px) of that term's ρ.
     """
 
     robust: str = "lorentzian"
@@ -137,6 +145,8 @@ class CostConfig:
     chamfer_sigma: float = 3.0
     chamfer_radius: float = 30.0
     chamfer_spacing: float = 4.0
+    spill_weight: float = 0.0
+    spill_sigma: float = 3.0
 
 
 @dataclass
@@ -199,6 +209,30 @@ class FlowBlock:
         return _dense(self)
 
 
+@dataclass
+class SpillBlock:
+    """Linearised spill term (``CostConfig.spill_weight``): M interior nodes, their distance to
+    the foreground.
+
+    Attributes:
+        batch, node: (M,) indices; residual: (M,) D at the node's image point (px); coeff: (M,) w_b;
+        rows: ∂D/∂x = ∇Dᵀ ∂uv/∂x per node, or None: a (M, Dc) tensor or ``RigidRows``.
+        robust: ``Rho`` of ρ_b at D², with its derivatives when linearised.
+        jacobian: (M, Dc), ``rows`` as a tensor (formed on first use).
+    """
+
+    batch: torch.Tensor
+    node: torch.Tensor
+    residual: torch.Tensor
+    coeff: torch.Tensor
+    rows: "torch.Tensor | RigidRows | None" = None
+    robust: Rho | None = None
+
+    @property
+    def jacobian(self) -> torch.Tensor | None:
+        return _dense(self)
+
+
 def _dense(block):
     """A block's Jacobian rows as a tensor, ``RigidRows`` made dense once."""
     if isinstance(block.rows, RigidRows):
@@ -221,6 +255,7 @@ class CostResult:
     cols: torch.Tensor | None = None
     state: object = field(default=None, repr=False)
     prior_derivatives: tuple | None = None
+    spill: SpillBlock | None = None
 
 
 class Objective:
@@ -254,6 +289,7 @@ class Objective:
         self._fg_low = None           # the foreground map at the z-buffer's size (``silhouette_of``)
         self._outline_maps = None     # (1, 2, H, W) foreground and where it is known (``outline_weight``)
         self._chamfer_points = None   # (Q, 2) the foreground's outline points (``chamfer_weight``)
+        self._spill_maps = None       # (1, 3, H, W) distance to the foreground and its gradient (``spill_weight``)
         if x_prev is not None and features.has_flow:
             with torch.no_grad():
                 xp = x_prev.to(**kw)
@@ -414,11 +450,29 @@ class Objective:
             Jf = m.image_jacobian_rows(x, st, cam, bj, nj, cols) if linearize else None
             flow_blk = FlowBlock(bj, nj, res, wf, Jf.combine(-Jf.M) if isinstance(Jf, RigidRows) else
                                  (None if Jf is None else -Jf), Rf)
+        spill_blk = None
+        if not edge_only and not flow_only and cfg.spill_weight > 0:
+            maps = self.spill_maps()
+            if maps is not None:                 # interior nodes on the background
+                bs, ns = torch.nonzero(vis.interior, as_tuple=True)
+                smp = self.features.sample(maps, uv.reshape(-1, 2).index_select(0, bs * N + ns))   # (M, 3)
+                dist, grad = smp[:, 0], smp[:, 1:]
+                Rb = self.rho(dist * dist, cfg.spill_sigma, cfg.nu, derivatives=linearize)
+                wb = torch.full_like(dist, cfg.spill_weight)
+                terms["spill"] = x.new_zeros(B).index_add_(0, bs, 0.5 * wb * Rb.rho) / N
+                Jb = None
+                if linearize:
+                    Jb = m.image_jacobian_rows(x, st, cam, bs, ns, cols)           # (M, 2, Dc)
+                    if isinstance(Jb, RigidRows):
+                        Jb = Jb.combine((grad.unsqueeze(1) @ Jb.M).squeeze(1))      # (M, 6) factors
+                    else:
+                        Jb = (grad.unsqueeze(1) @ Jb).squeeze(1)                   # (M, Dc)
+                spill_blk = SpillBlock(bs, ns, dist, wb, Jb, Rb)
         fp, gp, hp = self.prior_gradient_hessian(x, value=True, rows=rows)
         terms["prior"] = fp
         cost = sum(terms.values())
         return CostResult(cost, terms, vis, edge_blk, flow_blk, N, self.rho_out, cols, st,
-                          (gp, hp) if linearize else None)
+                          (gp, hp) if linearize else None, spill_blk)
 
     def _edge_terms(self, x, st, uv, depth, vis, linearize: bool, cols):
         """The edge term, on the rim points between contour nodes, and the node-count terms
@@ -522,6 +576,21 @@ class Objective:
                                  self.cfg.chamfer_spacing)
             self._chamfer_points = torch.from_numpy(pts).to(dtype=self.model.dtype, device=self.model.device)
         return self._chamfer_points
+
+    def spill_maps(self) -> torch.Tensor | None:
+        """(1, 3, H, W) the distance (px) to the frame's foreground and its x and y derivatives
+        (``image.background_distance``), in the model's dtype and device (made once, by OpenCV on
+        the CPU); None without a foreground map."""
+        fg = self.features.foreground
+        if fg is None:
+            return None
+        if self._spill_maps is None:
+            from ..image import background_distance
+            still = self.features.still
+            d = background_distance(fg.detach().cpu().numpy(), None if still is None else still.cpu().numpy())
+            self._spill_maps = torch.from_numpy(d).permute(2, 0, 1).unsqueeze(0).to(
+                dtype=self.model.dtype, device=self.model.device).contiguous()
+        return self._spill_maps
 
     def outline_maps(self) -> torch.Tensor | None:
         """(1, 2, H, W) the frame's foreground probability and where it is known (0 where the

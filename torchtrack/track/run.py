@@ -240,7 +240,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    background: str | None = None, foreground_edges: bool = False,
                    init_pose_robust: float | None = None, joint_offsets: bool = True,
                    offset_floor: float | None = None, max_offset: float | None = None,
-                   silhouette: float | None = None, outline: float | None = None,
+                   silhouette: float | None = None, outline: float | None = None, spill: float | None = None,
                    chamfer: float | None = None, chamfer_score: float | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
@@ -298,6 +298,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``outline``: the weight of the outline term in the cost (``CostConfig.outline_weight``: each
     visible contour point pulled to the foreground's outline along its normal where the frames have
     a foreground map; None: the cost's own, 0, off; session 26 measured it mixed).
+    ``spill``: the weight of the spill term in the cost (``CostConfig.spill_weight``: each visible
+    interior node on the background pushed back onto the foreground, by its distance to it, where
+    the frames have a foreground map; default ``SPILL`` per model kind; 0: off).
     ``chamfer``: the weight of the chamfer term (``CostConfig.chamfer_weight``: the foreground's
     outline points each pulling the nearest visible contour; None: the cost's own, 0, off).
     ``chamfer_score``: the weight of that term in mht's sample scores only (``MHTConfig.chamfer_score``,
@@ -372,6 +375,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                offset_floor),
               ("--silhouette", silhouette is None or (math.isfinite(silhouette) and silhouette >= 0), silhouette),
               ("--outline", outline is None or (math.isfinite(outline) and outline >= 0), outline),
+              ("--spill", spill is None or (math.isfinite(spill) and spill >= 0), spill),
               ("--chamfer", chamfer is None or (math.isfinite(chamfer) and chamfer >= 0), chamfer),
               ("--chamfer-score", chamfer_score is None or (math.isfinite(chamfer_score) and chamfer_score >= 0),
                chamfer_score),
@@ -443,6 +447,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         cost = replace(cost, outline_weight=float(outline))
     if chamfer is not None:
         cost = replace(cost, chamfer_weight=float(chamfer))
+    if spill is not None:
+        cost = replace(cost, spill_weight=float(spill))
     # the initialisation's cost: an arm's takes the tracking k, a body's keeps the defaults (k = 0.1)
     init_cost = CostConfig(k_occ=cost.k_occ) if kind == "arm" else None
     init_cfg = InitConfig(upright_sigma=upright_sigma, hold_proportions=proportions is not None, size=size_prior,
@@ -505,7 +511,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "arm_root": arm_root if kind == "arm" else None, "root_dynamics": root_dynamics,
                         "sample_metric": cfg.sample_metric, "min_joint_separation": cfg.min_joint_separation,
                         "silhouette": cfg.silhouette, "chamfer_score": cfg.chamfer_score, "outline": cost.outline_weight,
-                        "chamfer": cost.chamfer_weight,
+                        "chamfer": cost.chamfer_weight, "spill": cost.spill_weight,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
                         "proportions": None if proportions is None else dict(proportions),
