@@ -3,7 +3,7 @@
 
     python scripts/init_check.py --out DIR [--pose-prior 0.3] [--proportion-prior 0.2] [--upright-sigma 0.5]
                                   [--true-proportions] [--size 0.9] [--pose-robust 2]
-                                  [--set ten|heldout|far|...] [--frames 40]
+                                  [--set ten|heldout|far|...] [--frames 40] [--click-weight thorax=0.1 ...]
 
 Makes (once, under DIR/seq, as ``scripts/track_set.py`` does) the body sequences of
 ``track_set``'s ``ten`` and ``heldout`` sets, runs ``initialize_from_clicks`` on each first frame
@@ -42,13 +42,25 @@ def main():
     ap.add_argument("--size", type=float, default=None,
                     help="InitConfig.size: the body size the proportion prior pulls to, a fraction of the "
                          "defaults (default: InitConfig's, 0.9 for a body since session 14)")
+    ap.add_argument("--click-weight", action="append", default=[], metavar="JOINT=W",
+                    help="InitConfig.click_weights: the weight of a clicked joint in the fits (repeatable; "
+                         "default: InitConfig's, CLICK_WEIGHTS)")
     args = ap.parse_args()
+    weights = None
+    if args.click_weight:
+        weights = {}
+        for kv in args.click_weight:
+            k, _, v = kv.partition("=")
+            try:
+                weights[k] = float(v)
+            except ValueError:
+                sys.exit(f"init_check: --click-weight {kv!r}: expected JOINT=W")
     from torchtrack import BodyModel
     from torchtrack.data.sequence import Sequence, load_init
     from torchtrack.image import compute_features
     from torchtrack.track.initialize import InitConfig, initialize_from_clicks
     cfg = InitConfig(pose_prior=args.pose_prior, proportion_prior=args.proportion_prior, upright_sigma=args.upright_sigma,
-                     size=args.size, pose_robust=args.pose_robust)
+                     size=args.size, pose_robust=args.pose_robust, click_weights=weights)
     names = [n for n in (SETS[args.set] if args.set else SETS["ten"] + SETS["heldout"]) if not n.startswith("arm")]
     rows = {}
     for name in names:
@@ -78,7 +90,7 @@ def main():
     mean = {k: round(float(np.mean([r[k] for r in rows.values()])), 2) for k in next(iter(rows.values()))}
     print(json.dumps({"pose_prior": args.pose_prior, "proportion_prior": args.proportion_prior,
                       "upright_sigma": args.upright_sigma, "true_proportions": args.true_proportions,
-                      "size": args.size, "pose_robust": args.pose_robust,
+                      "size": args.size, "pose_robust": args.pose_robust, "click_weights": weights,
                       "sequences": rows, "mean": mean}))
 
 

@@ -398,6 +398,36 @@ def test_initialisation_from_noisy_clicks(body_seq):
         assert abs(float(pool[0, i]) / float(truth[i]) - 1) < 0.05, n  # limb lengths within 5 % (see README)
 
 
+def test_trunk_clicks_weigh_less(body_seq):
+    """``InitConfig.click_weights`` (default ``CLICK_WEIGHTS``: the thorax and head at 0.01): with
+    the thorax click moved 15 px sideways, the default initialisation keeps its limbs on their
+    clicks (under 3 px) and its thorax nearer the rendered one (measured 7.5 px off) than a fit with
+    every click at weight 1 (11.2 px: it follows the moved click); an arm's clicks all weigh 1."""
+    from torchtrack.data.sequence import Sequence, load_init
+    from torchtrack.image import compute_features
+    from torchtrack.track.initialize import CLICK_WEIGHTS, InitConfig
+    assert CLICK_WEIGHTS == {"thorax": 0.01, "head": 0.01}
+    assert InitConfig().weights(BodyModel("arm"), ["r_shoulder", "r_elbow", "r_wrist"]) == [1.0, 1.0, 1.0]
+    assert InitConfig().weights(BodyModel("human"), ["thorax", "l_knee"]) == [0.01, 1.0]
+    seq = Sequence(body_seq)
+    m = BodyModel("human")
+    ini = load_init(body_seq / "init.json", m.joint_names, seq.camera)
+    gt = seq.gt()
+    true_uv = gt.joints2d[0][[gt.joints.index(n) for n in m.joint_names]]
+    ini.joints2d["thorax"] = (ini.joints2d["thorax"][0] + 15.0, ini.joints2d["thorax"][1])
+    feats = compute_features(seq.frame(0))
+    t = m.joint_names.index("thorax")
+    limbs = [i for i, n in enumerate(m.joint_names) if n not in ("thorax", "head", "pelvis")]
+    err = {}
+    for name, cfg in (("default", InitConfig()), ("equal", InitConfig(click_weights={}))):
+        pool, _ = initialize_from_clicks(m, seq.camera, feats, ini, k=3, config=cfg)
+        uv = seq.camera.project(m.joints(pool[:1]))[0][0].double().numpy()
+        e = np.linalg.norm(uv - true_uv, axis=-1)
+        err[name] = (float(e[t]), float(e[limbs].mean()))
+    assert err["default"][1] < 3.0, err
+    assert err["default"][0] < 10.0 and err["equal"][0] > err["default"][0] + 2.5, err
+
+
 def test_track_and_evaluate_cli(body_seq, tmp_path):
     out = tmp_path / "result.json"
     ov = tmp_path / "overlay.avi"
@@ -976,16 +1006,22 @@ def test_joint_offsets_report_a_body_at_its_own_joints(body_seq, tmp_path, capsy
     _rejects_bad_values(body_seq, tmp_path, capsys, "--silhouette", ("-1", "nan"))
 
 
-def test_foreground_term_options(body_seq, tmp_path, capsys):
-    """``track --outline``, ``--chamfer``, ``--chamfer-score`` and ``--spill`` reach the cost and
-    mht's settings and are recorded; a negative or NaN weight is one clear error each."""
+def test_weight_options(body_seq, tmp_path, capsys):
+    """``track --outline``, ``--chamfer``, ``--chamfer-score``, ``--spill`` and ``--click-weight``
+    reach the cost, mht's settings and the initialisation, and are recorded (the click weights'
+    default too); a negative or NaN weight, an unknown joint or a malformed item is one clear
+    error each."""
+    from torchtrack.track.initialize import CLICK_WEIGHTS
     from torchtrack.track.run import track_sequence
     res = track_sequence(body_seq, frames="0:2", iterations=2, progress=False, spill=0.5, outline=0.0,
-                         chamfer=0.0, chamfer_score=0.5)
+                         chamfer=0.0, chamfer_score=0.5, click_weights={"thorax": 0.5})
     st = res["settings"]
     assert (st["spill"], st["outline"], st["chamfer"], st["chamfer_score"]) == (0.5, 0.0, 0.0, 0.5)
+    assert st["click_weights"] == {"thorax": 0.5}
+    assert track_sequence(body_seq, frames="0:1", progress=False)["settings"]["click_weights"] == CLICK_WEIGHTS
     for option in ("--outline", "--chamfer", "--chamfer-score", "--spill"):
         _rejects_bad_values(body_seq, tmp_path, capsys, option, ("-1", "nan"))
+    _rejects_bad_values(body_seq, tmp_path, capsys, "--click-weight", ("neck=1", "thorax=-1", "thorax=nan", "thorax"))
 
 
 def test_arm_root_options(body_seq, tmp_path, capsys):

@@ -230,6 +230,23 @@ def _proportions(path):
     return d
 
 
+def _click_weights(items):
+    """``--click-weight JOINT=W`` items as a dict (joint → weight), or None without the option."""
+    if items is None:
+        return None
+    out = {}
+    for kv in items:
+        k, sep, v = kv.partition("=")
+        try:
+            w = float(v)
+        except ValueError:
+            w = None
+        if not sep or not k or w is None:
+            raise InputError(f"expected JOINT=W, got {kv!r}", None, "--click-weight")
+        out[k] = w
+    return out
+
+
 def cmd_track(args) -> int:
     from .track.run import track_sequence, write_result
     res = track_sequence(args.seq, model=args.model, method=args.method, hypotheses=args.hypotheses,
@@ -241,7 +258,8 @@ def cmd_track(args) -> int:
                          flow_preset=args.flow_preset, flow_refinement=args.flow_refinement, dynamics=args.dynamics, memory=args.memory, jumps=args.jumps, pose_sigma=args.pose_sigma, k_occ=args.k_occ, sigma_flow=args.sigma_flow, upright_sigma=args.upright_sigma, track_upright_sigma=args.track_upright_sigma, colour_edges=args.colour_edges,
                          proportions=_proportions(args.proportions), proportions_source=args.proportions,
                          pf_start=args.pf_start, max_size=args.max_size, size_prior=args.size_prior, aspect_sigma=args.aspect_sigma,
-                         init_pose_robust=args.init_pose_robust, joint_offsets=args.joint_offsets == "on",
+                         init_pose_robust=args.init_pose_robust, click_weights=_click_weights(args.click_weight),
+                         joint_offsets=args.joint_offsets == "on",
                          offset_floor=args.offset_floor, max_offset=args.max_offset, silhouette=args.silhouette, outline=args.outline, chamfer=args.chamfer, spill=args.spill,
                          chamfer_score=args.chamfer_score,
                          sample_metric=args.sample_metric, min_joint_separation=args.min_joint_separation,
@@ -523,6 +541,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="σ (relative) of the initialisation's prior keeping each part's cross-section aspect "
                         "(depth / width) at the model's default, so that a size the first view cannot see "
                         "follows the one it can (default 0: none)")
+    p.add_argument("--click-weight", action="append", default=None, metavar="JOINT=W",
+                   help="weight of a clicked joint in a body's initialisation (repeatable; a click's squared "
+                        "error times W; default: thorax=0.01 and head=0.01, whose placement on a body differs "
+                        "between skeletons and annotators, the rest 1; naming any replaces those defaults)")
     p.add_argument("--init-pose-robust", type=float, default=None, metavar="C",
                    help="c of the initialisation's robust (Cauchy) pull of the joint angles to rest: quadratic "
                         "within about c sigma, logarithmic beyond, so that a pose far from rest (arms raised) "

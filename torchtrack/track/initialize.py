@@ -69,6 +69,10 @@ BODY_SIZE = 0.9
 # 87.7 mm (the wave's lean stays: 35°). README, *Session 23*.
 BODY_POSE_ROBUST = 3.0
 
+# the weights of a body's clicked joints in the initialisation's fits (``InitConfig.click_weights``'s
+# default; joints not named weigh 1)
+CLICK_WEIGHTS: dict = {"thorax": 0.01, "head": 0.01}
+
 # σ of the initialisation's prior on each part's cross-section aspect (``InitConfig.aspect_sigma``,
 # ``aspect_problem``; 0: none, the paper)
 ASPECT_SIGMA = 0.0
@@ -101,6 +105,16 @@ class InitConfig:
     # σ (relative) of stages 2–3's prior keeping each part's cross-section aspect a2 / a1 at the
     # model's default (``aspect_problem``); None: ``ASPECT_SIGMA`` (0: off, the paper)
     aspect_sigma: float | None = None
+    # weights of the clicked joints in a body's fits (joint name → w; a click's squared error is
+    # multiplied by w, i.e. its σ divided by √w; joints not named weigh 1); None: ``CLICK_WEIGHTS``
+    click_weights: dict | None = None
+
+    def weights(self, model, names) -> list[float]:
+        """Per-click weights (J,) for the clicked joints ``names`` of ``model`` (an arm's: all 1)."""
+        if model.is_arm:
+            return [1.0] * len(names)
+        w = CLICK_WEIGHTS if self.click_weights is None else self.click_weights
+        return [float(w.get(n, 1.0)) for n in names]
 
     def aspect(self, model) -> float:
         """σ of the aspect prior for ``model`` (0: none)."""
@@ -263,17 +277,20 @@ def arm_pose_from_body(model, body, xb: torch.Tensor) -> torch.Tensor:
     return L.clamp(x)
 
 
-def _click_problem(model, camera, names, target, sigma):
+def _click_problem(model, camera, names, target, sigma, weights=None):
     idx = _joint_index(model, names)
     from ..ik import _joint_jacobian
     cam = camera.to(dtype=model.dtype, device=model.device)
+    s = torch.full((len(idx), 1), 1.0 / sigma, dtype=model.dtype, device=model.device)
+    if weights is not None:                  # a click's residual scaled by √w
+        s = s * torch.as_tensor(weights, dtype=model.dtype, device=model.device).sqrt().unsqueeze(-1)
 
     def jac(x):
         j, J = _joint_jacobian(model, x, idx)
         uv, _ = cam.project(j)
         A = cam.project_jacobian(j)
-        r = ((uv - target) / sigma).reshape(x.shape[0], -1)
-        return r, ((A @ J) / sigma).reshape(x.shape[0], -1, model.dim)
+        r = ((uv - target) * s).reshape(x.shape[0], -1)
+        return r, ((A @ J) * s.unsqueeze(-1)).reshape(x.shape[0], -1, model.dim)
 
     return LeastSquares(lambda x: jac(x)[0], jac, autograd_free=True)
 
@@ -352,7 +369,7 @@ def _initialize(model, camera, features, init, k, cfg, cost, body_clicks):
         # stage 1: pose and proportions from the clicks, from four headings (all kept: the clicks
         # rarely tell them apart, the image will)
         s1x = fit_joints_2d(model, cam, target, names, free=pose | lengths, mirror=True, all_starts=True,
-                            pose_prior=pose_prior, proportion_prior=proportion_prior,
+                            weights=cfg.weights(model, names), pose_prior=pose_prior, proportion_prior=proportion_prior,
                             upright_sigma=cfg.upright(model), pose_robust=cfg.robust_pose(model)).x
     r1 = (cam.project(model.joints(s1x)[:, idx])[0] - target).norm(dim=-1).mean(1)
     best1 = int(torch.argmin(r1))
@@ -365,13 +382,13 @@ def _initialize(model, camera, features, init, k, cfg, cost, body_clicks):
         if len(flips):
             f3 = fit_joints_3d(model, flips, x0=x1.expand(len(flips), -1), free=pose, mirror=False)
             f2 = fit_joints_2d(model, cam, target.expand(len(flips), -1, -1), names, x0=f3.x, free=pose,
-                               pose_prior=pose_prior, proportion_prior=proportion_prior,
+                               weights=cfg.weights(model, names), pose_prior=pose_prior, proportion_prior=proportion_prior,
                                upright_sigma=cfg.upright(model), pose_robust=cfg.robust_pose(model))
             cands.append(f2.x)
     X = torch.cat(cands)
     reproj = (cam.project(model.joints(X)[:, idx])[0] - target).norm(dim=-1).mean(1)
     X = X[reproj <= max(cfg.flip_tolerance, float(reproj.min()) + 1.0)]
-    clicks = _click_problem(model, cam, names, target, cfg.click_sigma)
+    clicks = _click_problem(model, cam, names, target, cfg.click_sigma, cfg.weights(model, names))
     obj = Objective(model, cam, features, cost or CostConfig())
     prob = SumProblem(BodyProblem(obj, edge_only=True), clicks, aspect_problem(model, cfg.aspect(model)))
     kw = dict(dtype=model.dtype, device=model.device)

@@ -43,7 +43,7 @@ from ..image import FeatureConfig, compute_features, median_background
 from ..model import BodyModel
 from ..progress import Progress
 from .hypotheses import MHTConfig, MultipleHypothesisTracker, carry
-from .initialize import InitConfig, initialize_from_clicks
+from .initialize import CLICK_WEIGHTS, InitConfig, initialize_from_clicks
 from .offsets import fit_joint_offsets, offset_carriers, offset_joints
 from .particles import CovarianceScaledTracker, CSSConfig, ParticleTracker, PFConfig
 
@@ -241,6 +241,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    init_pose_robust: float | None = None, joint_offsets: bool = True,
                    offset_floor: float | None = None, max_offset: float | None = None,
                    silhouette: float | None = None, outline: float | None = None, spill: float | None = None,
+                   click_weights: dict | None = None,
                    chamfer: float | None = None, chamfer_score: float | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
@@ -298,6 +299,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     ``outline``: the weight of the outline term in the cost (``CostConfig.outline_weight``: each
     visible contour point pulled to the foreground's outline along its normal where the frames have
     a foreground map; None: the cost's own, 0, off; session 26 measured it mixed).
+    ``click_weights``: joint name → weight of that click in a body's initialisation
+    (``InitConfig.click_weights``; None: ``initialize.CLICK_WEIGHTS``, the thorax and head at 0.01;
+    names must be the 15 joints', weights finite and ≥ 0).
     ``spill``: the weight of the spill term in the cost (``CostConfig.spill_weight``: each visible
     interior node on the background pushed back onto the foreground, by its distance to it, where
     the frames have a foreground map; default ``SPILL`` per model kind; 0: off).
@@ -388,6 +392,13 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     for opt, ok, v in checks:
         if not ok or (isinstance(v, float) and v != v):
             raise InputError(f"invalid value {v!r}", None, opt)
+    if click_weights is not None:
+        from ..model import JOINTS15 as _J15
+        for k, v in click_weights.items():
+            if k not in _J15:
+                raise InputError(f"unknown joint {k!r} (known: {', '.join(_J15)})", None, "--click-weight")
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise InputError(f"invalid weight {v!r} for {k}", None, "--click-weight")
     if estimate == "lineage" and method not in ("mht", "single"):
         raise InputError(f"'lineage' needs --method mht or single (the {method} pool has no lineages)", None,
                          "--estimate")
@@ -452,7 +463,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     # the initialisation's cost: an arm's takes the tracking k, a body's keeps the defaults (k = 0.1)
     init_cost = CostConfig(k_occ=cost.k_occ) if kind == "arm" else None
     init_cfg = InitConfig(upright_sigma=upright_sigma, hold_proportions=proportions is not None, size=size_prior,
-                          aspect_sigma=aspect_sigma, pose_robust=init_pose_robust)
+                          aspect_sigma=aspect_sigma, pose_robust=init_pose_robust,
+                          click_weights=None if click_weights is None else dict(click_weights))
     cfg = MHTConfig(hypotheses=hypotheses or d["hypotheses"], directions=directions or d["directions"],
                     factor=factor or d["factor"], iterations=iterations, sample=method == "mht", velocity=velocity,
                     dynamics=dynamics, memory=memory, jumps=jumps, flow_proposal=flow_proposal,
@@ -517,6 +529,8 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "proportions": None if proportions is None else dict(proportions),
                         "size_prior": init_cfg.body_size(m), "aspect_sigma": init_cfg.aspect(m),
                         "init_pose_robust": init_cfg.robust_pose(m),
+                        "click_weights": None if m.is_arm else dict(init_cfg.click_weights if init_cfg.click_weights
+                                                                    is not None else CLICK_WEIGHTS),
                         "joint_offsets": bool(joint_offsets), "offset_floor": offset_floor,
                         "max_offset": max_offset,
                         "background": background, "background_used": scene_used,
