@@ -70,7 +70,15 @@ BODY_SIZE = 0.9
 BODY_POSE_ROBUST = 3.0
 
 # the weights of a body's clicked joints in the initialisation's fits (``InitConfig.click_weights``'s
-# default; joints not named weigh 1)
+# default; joints not named weigh 1). Where a skeleton or an annotator puts the thorax and the head
+# varies (CMU's thorax sits lower on the spine than the model's; a head joint is the head's centre,
+# its top or the nose), while the limbs' joints are joint centres everywhere: a thorax clicked low
+# leaned the fit's trunk back to its extension limit (the foreign jumping jacks and wave, about 43°).
+# Session 27 (scripts/init_check.py, frame 0): weights 1 / 0.1 / 0.01 gave the foreign bodies 87.3 /
+# 80.4 / 75.3 mm, the body experiment's seeds 44.8 / 50.2 / 49.6 (seed 1's arm in its other depth
+# branch), 15 clips on our own body 84.2 / — / 69.3; tracked (scripts/track_set.py, jittered clicks)
+# foreign 121.6 -> 108.7 mm but 6.67 -> 7.61 px, bodies 59.9 -> 72.1 mm but 3.54 -> 3.16 px.
+# README, *Session 27*.
 CLICK_WEIGHTS: dict = {"thorax": 0.01, "head": 0.01}
 
 # σ of the initialisation's prior on each part's cross-section aspect (``InitConfig.aspect_sigma``,
