@@ -46,15 +46,12 @@ def main():
                     help="InitConfig.click_weights: the weight of a clicked joint in the fits (repeatable; "
                          "default: InitConfig's, CLICK_WEIGHTS)")
     args = ap.parse_args()
-    weights = None
-    if args.click_weight:
-        weights = {}
-        for kv in args.click_weight:
-            k, _, v = kv.partition("=")
-            try:
-                weights[k] = float(v)
-            except ValueError:
-                sys.exit(f"init_check: --click-weight {kv!r}: expected JOINT=W")
+    from torchtrack.cli import _click_weights
+    from torchtrack.errors import InputError
+    try:
+        weights = _click_weights(args.click_weight or None)
+    except InputError as e:
+        sys.exit(f"init_check: {e}")
     from torchtrack import BodyModel
     from torchtrack.data.sequence import Sequence, load_init
     from torchtrack.image import compute_features

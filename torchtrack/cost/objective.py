@@ -210,9 +210,9 @@ class FlowBlock:
 
 
 @dataclass
-class SpillBlock:
+class SpillBlock(FlowBlock):
     """Linearised spill term (``CostConfig.spill_weight``): M interior nodes, their distance to
-    the foreground.
+    the foreground; ``FlowBlock``'s fields with scalar residuals.
 
     Attributes:
         batch, node: (M,) indices; residual: (M,) D at the node's image point (px); coeff: (M,) w_b;
@@ -220,17 +220,6 @@ class SpillBlock:
         robust: ``Rho`` of ρ_b at D², with its derivatives when linearised.
         jacobian: (M, Dc), ``rows`` as a tensor (formed on first use).
     """
-
-    batch: torch.Tensor
-    node: torch.Tensor
-    residual: torch.Tensor
-    coeff: torch.Tensor
-    rows: "torch.Tensor | RigidRows | None" = None
-    robust: Rho | None = None
-
-    @property
-    def jacobian(self) -> torch.Tensor | None:
-        return _dense(self)
 
 
 def _dense(block):
@@ -434,9 +423,13 @@ class Objective:
             terms, edge_blk = self._edge_terms(x, st, uv, depth, vis, linearize, cols)
 
         # ---- flow term
-        flow_blk = None
-        if not edge_only and self.prev_uv is not None:
+        flow_blk = spill_blk = Ji = None
+        spill_maps = self.spill_maps() if not edge_only and not flow_only and cfg.spill_weight > 0 else None
+        if not edge_only and (self.prev_uv is not None or spill_maps is not None):
+            # the visible interior nodes, and their image Jacobian rows: the flow and spill terms' own
             bj, nj = torch.nonzero(vis.interior, as_tuple=True)
+            Ji = m.image_jacobian_rows(x, st, cam, bj, nj, cols) if linearize else None    # (M, 2, Dc)
+        if not edge_only and self.prev_uv is not None:
             if self.flow_target.shape[0] > 1 and rows is not None:
                 pb = rows.index_select(0, bj)
             else:
@@ -447,27 +440,20 @@ class Objective:
             Rf = self.rho_f((res * res).sum(-1), cfg.sigma_flow, cfg.nu, derivatives=linearize)
             q = 0.5 * wf * Rf.rho
             terms["flow"] = x.new_zeros(B).index_add_(0, bj, q) / N
-            Jf = m.image_jacobian_rows(x, st, cam, bj, nj, cols) if linearize else None
-            flow_blk = FlowBlock(bj, nj, res, wf, Jf.combine(-Jf.M) if isinstance(Jf, RigidRows) else
-                                 (None if Jf is None else -Jf), Rf)
-        spill_blk = None
-        if not edge_only and not flow_only and cfg.spill_weight > 0:
-            maps = self.spill_maps()
-            if maps is not None:                 # interior nodes on the background
-                bs, ns = torch.nonzero(vis.interior, as_tuple=True)
-                smp = self.features.sample(maps, uv.reshape(-1, 2).index_select(0, bs * N + ns))   # (M, 3)
-                dist, grad = smp[:, 0], smp[:, 1:]
-                Rb = self.rho(dist * dist, cfg.spill_sigma, cfg.nu, derivatives=linearize)
-                wb = torch.full_like(dist, cfg.spill_weight)
-                terms["spill"] = x.new_zeros(B).index_add_(0, bs, 0.5 * wb * Rb.rho) / N
-                Jb = None
-                if linearize:
-                    Jb = m.image_jacobian_rows(x, st, cam, bs, ns, cols)           # (M, 2, Dc)
-                    if isinstance(Jb, RigidRows):
-                        Jb = Jb.combine((grad.unsqueeze(1) @ Jb.M).squeeze(1))      # (M, 6) factors
-                    else:
-                        Jb = (grad.unsqueeze(1) @ Jb).squeeze(1)                   # (M, Dc)
-                spill_blk = SpillBlock(bs, ns, dist, wb, Jb, Rb)
+            flow_blk = FlowBlock(bj, nj, res, wf, Ji.combine(-Ji.M) if isinstance(Ji, RigidRows) else
+                                 (None if Ji is None else -Ji), Rf)
+        if spill_maps is not None:               # interior nodes on the background
+            smp = self.features.sample(spill_maps, uv.reshape(-1, 2).index_select(0, bj * N + nj))   # (M, 3)
+            dist, grad = smp[:, 0], smp[:, 1:]
+            Rb = self.rho(dist * dist, cfg.spill_sigma, cfg.nu, derivatives=linearize)
+            wb = torch.full_like(dist, cfg.spill_weight)
+            terms["spill"] = x.new_zeros(B).index_add_(0, bj, 0.5 * wb * Rb.rho) / N
+            Jb = None
+            if isinstance(Ji, RigidRows):
+                Jb = Ji.combine((grad.unsqueeze(1) @ Ji.M).squeeze(1))                  # (M, 6) factors
+            elif Ji is not None:
+                Jb = (grad.unsqueeze(1) @ Ji).squeeze(1)                               # (M, Dc)
+            spill_blk = SpillBlock(bj, nj, dist, wb, Jb, Rb)
         fp, gp, hp = self.prior_gradient_hessian(x, value=True, rows=rows)
         terms["prior"] = fp
         cost = sum(terms.values())

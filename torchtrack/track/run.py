@@ -40,7 +40,7 @@ from ..cost import CostConfig
 from ..data.sequence import Sequence
 from ..errors import InputError, read_image, read_json
 from ..image import FeatureConfig, compute_features, median_background
-from ..model import BodyModel
+from ..model import JOINTS15, BodyModel
 from ..progress import Progress
 from .hypotheses import MHTConfig, MultipleHypothesisTracker, carry
 from .initialize import CLICK_WEIGHTS, InitConfig, initialize_from_clicks
@@ -393,10 +393,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
         if not ok or (isinstance(v, float) and v != v):
             raise InputError(f"invalid value {v!r}", None, opt)
     if click_weights is not None:
-        from ..model import JOINTS15 as _J15
         for k, v in click_weights.items():
-            if k not in _J15:
-                raise InputError(f"unknown joint {k!r} (known: {', '.join(_J15)})", None, "--click-weight")
+            if k not in JOINTS15:
+                raise InputError(f"unknown joint {k!r} (known: {', '.join(JOINTS15)})", None, "--click-weight")
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise InputError(f"invalid weight {v!r} for {k}", None, "--click-weight")
     if estimate == "lineage" and method not in ("mht", "single"):
@@ -409,7 +408,6 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
     cam, world_q = seq.camera.gravity_aligned()
     seq.frame(0)                                   # frames must match the camera before clicks are read
     from ..data.sequence import check_joint_names, load_init
-    from ..model import JOINTS15
     init_path = Path(init) if init else seq.path / "init.json"
     ini = load_init(init_path, None, cam)
     # the working size: frames larger than max_size are tracked resampled (faster; the cost's pixel
