@@ -1247,3 +1247,86 @@ def test_auto_background_only_for_a_still_camera(tmp_path):
     few = range(BACKGROUND_MIN_FRAMES - 1)
     assert scene_background(still, few, "auto") == (None, f"auto: none ({len(few)} frames, fewer than 10)")
     assert scene_background(still, range(12), None) == (None, None)
+
+
+def test_limb_samples_redraw_one_limb_within_the_bounds():
+    """``limb_columns``: a body's four limbs, each its shoulder and elbow (hip and knee) columns;
+    an arm model's one. ``limb_samples``: each block of n rows changes its own limb's columns only,
+    within the bounds, the Gaussian half near the pose and the uniform half spread over the
+    range, and the same generator seed draws the same rows."""
+    from torchtrack.track.hypotheses import limb_columns, limb_samples
+    m = BodyModel("human")
+    L = m.layout
+    free = L.mask("x_a")
+    limbs = limb_columns(L, free)
+    names = [sorted(L.names[i] for i in c.tolist()) for c in limbs]
+    assert names == [sorted(f"l_{j}" for j in ("shoulder_flex", "shoulder_abd", "shoulder_rot", "elbow_flex")),
+                     sorted(f"l_{j}" for j in ("hip_flex", "hip_abd", "hip_rot", "knee_flex")),
+                     sorted(f"r_{j}" for j in ("shoulder_flex", "shoulder_abd", "shoulder_rot", "elbow_flex")),
+                     sorted(f"r_{j}" for j in ("hip_flex", "hip_abd", "hip_rot", "knee_flex"))]
+    arm = BodyModel("arm")
+    assert len(limb_columns(arm.layout, arm.layout.mask("x_a"))) == 1
+    x = L.clamp(L.vector({"root_tz": 4.0, "l_elbow_flex": 0.5, "r_knee_flex": 0.3}))
+    n, sigma = 40, 0.1
+    S = limb_samples(x, limbs, n, L.lower, L.upper, sigma, torch.Generator().manual_seed(3))
+    assert S.shape == (4 * n, L.dim)
+    assert bool(((S >= L.lower) & (S <= L.upper)).all())
+    for k, c in enumerate(limbs):
+        block = S[k * n:(k + 1) * n]
+        other = torch.ones(L.dim, dtype=torch.bool)
+        other[c] = False
+        assert torch.equal(block[:, other], x.expand(n, -1)[:, other])          # one limb moved
+        near, spread = block[:n // 2, c], block[n // 2:, c]
+        assert float((near - x[c]).abs().max()) <= 5 * sigma + 1e-6
+        span = (spread.amax(0) - spread.amin(0)) / (L.upper[c] - L.lower[c])
+        assert bool((span > 0.5).all()), span
+    again = limb_samples(x, limbs, n, L.lower, L.upper, sigma, torch.Generator().manual_seed(3))
+    assert torch.equal(S, again)
+
+
+def test_tracker_limb_search_and_estimate_by_score(body_seq):
+    """``MHTConfig.limb_search`` n adds n samples per limb to the scored samples (kept within the
+    bounds); ``estimate_by="score"`` makes the frame's estimate the optimised hypothesis of least
+    sample score (here, without foreground maps: the edge-only cost), ``"cost"`` the one of least
+    full cost."""
+    from torchtrack.cost import Objective
+    from torchtrack.data.sequence import Sequence
+    from torchtrack.image import compute_features
+    from torchtrack.track import MHTConfig, MultipleHypothesisTracker
+    seq = Sequence(body_seq)
+    m = BodyModel("human")
+    L = m.layout
+    pool = _distinct_starts(body_seq, m, 4, 0.15, seed=5)
+    feats = compute_features(seq.frame(1), seq.frame(0))
+    cfg = dict(hypotheses=4, directions=1, iterations=1, velocity=0)
+    plain = MultipleHypothesisTracker(m, seq.camera, MHTConfig(**cfg)).step(pool.clone(), feats)
+    limbs = MultipleHypothesisTracker(m, seq.camera, MHTConfig(**cfg, limb_search=5)).step(pool.clone(), feats)
+    assert limbs.extra["samples"] == plain.extra["samples"] + 4 * 5
+    lo, hi = L.lower.to(m.dtype), L.upper.to(m.dtype)                       # the tracker works in the model dtype
+    assert bool(((limbs.next_pool >= lo) & (limbs.next_pool <= hi)).all())
+    assert torch.isfinite(limbs.next_cost).all()
+    by_score = MultipleHypothesisTracker(m, seq.camera, MHTConfig(**cfg, estimate_by="score")).step(pool.clone(), feats)
+    assert torch.equal(by_score.x, plain.x)                                  # the same optimisation
+    score = Objective(m, seq.camera, feats).evaluate(plain.x, edge_only=True).cost
+    assert by_score.best == int(torch.argmin(score))
+    assert plain.best == int(torch.argmin(plain.cost))
+
+
+def test_limb_search_and_estimate_by_options(body_seq, tmp_path, capsys):
+    """``track --limb-search N --limb-sigma S --estimate-by cost|score`` reach mht and are recorded
+    (the defaults too); a negative count, a NaN or non-positive σ, an unknown rule: one clear error each."""
+    from torchtrack.track.run import ESTIMATE_BY, LIMB_SEARCH, LIMB_SIGMA, track_sequence
+    st = track_sequence(body_seq, frames="0:2", iterations=1, progress=False, limb_search=3, limb_sigma=0.2,
+                        estimate_by="score")["settings"]
+    assert (st["limb_search"], st["limb_sigma"], st["estimate_by"]) == (3, 0.2, "score")
+    st = track_sequence(body_seq, frames="0:1", progress=False)["settings"]
+    assert (st["limb_search"], st["limb_sigma"], st["estimate_by"]) == (LIMB_SEARCH["human"], LIMB_SIGMA,
+                                                                          ESTIMATE_BY["human"])
+    _rejects_bad_values(body_seq, tmp_path, capsys, "--limb-search", ("-1",))
+    _rejects_bad_values(body_seq, tmp_path, capsys, "--limb-sigma", ("0", "nan"))
+    from torchtrack.cli import main
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:                 # argparse's choices: its own usage error
+        main(["track", str(body_seq), "--out", str(tmp_path / "bad.json"), "--estimate-by", "lineage"])
+    assert e.value.code == 2 and "--estimate-by" in capsys.readouterr().err
+    assert not (tmp_path / "bad.json").exists()

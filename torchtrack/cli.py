@@ -261,7 +261,8 @@ def cmd_track(args) -> int:
                          init_pose_robust=args.init_pose_robust, click_weights=_click_weights(args.click_weight),
                          joint_offsets=args.joint_offsets == "on",
                          offset_floor=args.offset_floor, max_offset=args.max_offset, silhouette=args.silhouette, outline=args.outline, chamfer=args.chamfer, spill=args.spill,
-                         chamfer_score=args.chamfer_score,
+                         chamfer_score=args.chamfer_score, limb_search=args.limb_search, limb_sigma=args.limb_sigma,
+                         estimate_by=args.estimate_by,
                          sample_metric=args.sample_metric, min_joint_separation=args.min_joint_separation,
                          estimate=args.estimate, flow_proposal=args.flow_proposal, fb_relative=args.fb_relative,
                          flow_support=args.flow_support, flow_seen=args.flow_seen, trial_scales=args.trial_scales,
@@ -482,6 +483,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jumps", type=int, default=0,
                    help="mht: the best this many hypotheses also get their limbs' depth flips as samples each frame "
                         "(kinematic jumps; 0: none, the paper)")
+    p.add_argument("--limb-search", type=int, default=None, metavar="N",
+                   help="mht: the best hypothesis also gets N samples per limb (shoulder and elbow, hip and knee) that "
+                        "redraw that limb's angles over its range, half around the current angles, half uniformly "
+                        "(0: none, the paper and the default)")
+    p.add_argument("--limb-sigma", type=float, default=None, metavar="RAD",
+                   help="mht: σ of the limb search's draws around the current angles (default 0.5 rad)")
+    p.add_argument("--estimate-by", choices=("cost", "score"), default=None,
+                   help="mht: the frame's estimate is the optimised hypothesis of least full cost (the paper) or of "
+                        "least sample score (edge-only cost plus the silhouette's and chamfer's shares)")
     p.add_argument("--sample-metric", choices=("layout", "joints"), default=None,
                    help="mht: the metric W of the eigenproblem whose most uncertain directions are sampled: "
                         "layout (the parameter metric, the paper; an arm's default) or joints (the 3D joints' motion; "

@@ -88,6 +88,15 @@ class MHTConfig:
     chamfer_score: float = 0.0   # w: the samples' scores add w × the chamfer term (``Objective.chamfer_of``: the
                                  # foreground's outline points to the nearest contour) where the frame has a
                                  # foreground map (0: none; session 26)
+    limb_search: int = 0         # n > 0: the best optimised hypothesis also gets, for every limb (an arm's shoulder
+                                 # and elbow, a leg's hip and knee), n samples that redraw that limb's angles alone
+                                 # (``limb_samples``), scored and pruned with the others (0: none, as the paper)
+    limb_sigma: float = 0.5      # σ (radians) of the limb search's Gaussian half around the current angles; the
+                                 # other half is uniform over the joint limits
+    seed: int = 0                # of the limb search's random draws (a run is reproducible)
+    estimate_by: str = "cost"    # the frame's estimate: the optimised hypothesis of least full ``cost`` (the paper),
+                                 # or of least sample ``score`` (step 4's: edge-only cost plus the silhouette's and
+                                 # the chamfer's shares, which see a limb the full cost's flow term holds lost)
 
 
 @dataclass
@@ -190,6 +199,50 @@ def prune(x: torch.Tensor, cost: torch.Tensor, k: int, metric: torch.Tensor, min
     return order[keep]
 
 
+LIMB_JOINTS = (("shoulder", "elbow"), ("hip", "knee"))
+
+
+def limb_columns(layout, free: torch.Tensor) -> list[torch.Tensor]:
+    """The free columns of each limb of ``layout`` (an arm: ``{l,r}_shoulder_*`` and
+    ``{l,r}_elbow_*``; a leg: ``{l,r}_hip_*`` and ``{l,r}_knee_*``), as index tensors; limbs
+    with no free column are left out."""
+    out = []
+    for side in "lr":
+        for joints in LIMB_JOINTS:
+            cols = [i for i, n in enumerate(layout.names) if bool(free[i])
+                    and any(n.startswith(f"{side}_{j}_") for j in joints)]
+            if cols:
+                out.append(torch.tensor(cols, dtype=torch.long))
+    return out
+
+
+def limb_samples(x: torch.Tensor, limbs: list[torch.Tensor], n: int, lower: torch.Tensor, upper: torch.Tensor,
+                 sigma: float, generator: torch.Generator) -> torch.Tensor:
+    """(len(limbs) · n, D) copies of one pose x (D,), each with one limb's columns redrawn: the
+    first ⌈n/2⌉ of each limb from a Gaussian of ``sigma`` around x (clamped to the bounds), the
+    rest uniformly within the bounds ``lower``, ``upper`` (D,). Beyond the paper: a limb that the
+    local search lost (drawn over the background or the torso, the image's limb left uncovered)
+    lies far outside the σ's of Fig. 4's directions; redrawn over its whole range, one sample
+    near the image's limb scores well on the edges and the silhouette and is kept by ``prune``.
+    The draws are on the CPU from ``generator`` (reproducible), then moved to x's device."""
+    if n <= 0 or not limbs:
+        return x.new_zeros(0, x.shape[-1])
+    ng = (n + 1) // 2
+    rows = []
+    lo, hi = lower.to(x), upper.to(x)
+    for cols in limbs:
+        c = cols.to(x.device)
+        k = c.numel()
+        g = torch.randn(ng, k, generator=generator, dtype=torch.float64).to(x)
+        u = torch.rand(n - ng, k, generator=generator, dtype=torch.float64).to(x)
+        l, h = lo.index_select(0, c), hi.index_select(0, c)
+        vals = torch.cat([x.index_select(0, c) + sigma * g, l + u * (h - l)])
+        r = x.expand(n, -1).clone()
+        r[:, c] = torch.maximum(torch.minimum(vals, h), l)
+        rows.append(r)
+    return torch.cat(rows)
+
+
 def carry(layout, result: FrameResult, start: torch.Tensor):
     """What the next frame takes from this frame's ``result`` (of a pool that started the frame at
     ``start`` (k, D), before the velocity prediction).
@@ -243,6 +296,8 @@ class MultipleHypothesisTracker:
         self.wf = self.metric[self.free.to(model.device)]
         self.flow_gate = None        # (k, P) with ``flow_support``: the next pool's per-part flow weights
         self.root_t = L.root_translation().to(model.device)
+        self.limbs = limb_columns(L, self.free)
+        self.generator = torch.Generator().manual_seed(int(self.cfg.seed))
 
     def step(self, pool: torch.Tensor, features, prev_pool: torch.Tensor | None = None,
              pool_score: torch.Tensor | None = None) -> FrameResult:
@@ -313,6 +368,12 @@ class MultipleHypothesisTracker:
             top = torch.argsort(acc)[:cfg.jumps]
             jx, jp = kinematic_jumps(m, self.camera, x[top], self.free)
             samples, parent = torch.cat([samples, jx]), torch.cat([parent, top[jp]])
+        if cfg.limb_search > 0:                  # limb search (beyond the paper): the best's limbs redrawn
+            top = int(torch.argmin(acc))
+            lx = limb_samples(x[top], self.limbs, cfg.limb_search, self.lower, self.upper, cfg.limb_sigma,
+                              self.generator)
+            samples = torch.cat([samples, lx])
+            parent = torch.cat([parent, torch.full((lx.shape[0],), top, dtype=parent.dtype, device=parent.device)])
         samples = torch.maximum(torch.minimum(samples, self.upper), self.lower)
         ev = obj.evaluate(samples, edge_only=True)                    # the optima are its first rows
         scores, support = ev.cost, None
@@ -326,11 +387,13 @@ class MultipleHypothesisTracker:
                 scores = scores + cfg.chamfer_score * ch
         if cfg.flow_support > 0:                 # each optimum's parts' edge support, from the same scoring
             support = obj.support_of(ev)[:x.shape[0]] ** cfg.flow_support
+        if cfg.estimate_by == "score":           # the optima are the first rows of the scored samples
+            best = int(torch.argmin(scores[:x.shape[0]]))
         pts = m.joints(samples) if cfg.min_joint_separation > 0 else None
         keep = prune(samples, scores, cfg.hypotheses, self.metric, cfg.min_separation, m.layout.periodic,
                      pts, cfg.min_joint_separation)
         # the pose whose image points the flow term moves on to the next frame: a sample's optimum,
-        # but a jump's own pose (its nodes lie elsewhere on the limb than its parent's)
+        # but a jump's or a limb sample's own pose (its nodes lie elsewhere on the limb than its parent's)
         own = (keep >= n_regular) if cfg.sample_flow_from == "parent" else torch.ones_like(keep, dtype=torch.bool)
         prev = torch.where(own.unsqueeze(-1), samples[keep], x[parent[keep]])
         if support is not None:

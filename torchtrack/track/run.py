@@ -160,6 +160,12 @@ SILHOUETTE = {"human": 0.1, "arm": 0.0}
 # 46.3 / 51.6 % of frames under 5 px; on the body experiment's seeds 3.43 / 3.54 px, 85.2 / 84.8 %).
 # An arm's model covers the arm alone, so it scores without it, as without the silhouette.
 CHAMFER_SCORE = {"human": 1.0, "arm": 0.0}
+# the limb search's samples per limb (``MHTConfig.limb_search``: the best hypothesis's limbs redrawn
+# over their ranges, session 28), per model kind, and its Gaussian half's σ (radians)
+LIMB_SEARCH = {"human": 0, "arm": 0}
+LIMB_SIGMA = 0.5
+# what picks mht's per-frame estimate among the optimised pool (``MHTConfig.estimate_by``), per model kind
+ESTIMATE_BY = {"human": "cost", "arm": "cost"}
 
 # whether the flow term keeps only the nodes the previous pose showed (``CostConfig.flow_seen``: a
 # node hidden there reads its occluder's flow at its previous image point), per model kind, for
@@ -242,7 +248,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                    offset_floor: float | None = None, max_offset: float | None = None,
                    silhouette: float | None = None, outline: float | None = None, spill: float | None = None,
                    click_weights: dict | None = None,
-                   chamfer: float | None = None, chamfer_score: float | None = None) -> dict:
+                   chamfer: float | None = None, chamfer_score: float | None = None,
+                   limb_search: int | None = None, limb_sigma: float | None = None,
+                   estimate_by: str | None = None) -> dict:
     """Track ``seq_path`` (a sequence folder) and return the result dict (see the module doc).
 
     ``method``: ``mht`` (Fig. 4), ``single`` (the optimiser alone), ``css`` (covariance scaled
@@ -353,6 +361,9 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
               ("--samples", samples >= 1, samples), ("--css-scale", css_scale > 0, css_scale),
               ("--dynamics", dynamics >= 0, dynamics), ("--memory", 0 <= memory < 1, memory),
               ("--iterations", iterations >= 1, iterations), ("--jumps", jumps >= 0, jumps),
+              ("--estimate-by", estimate_by in (None, "cost", "score"), estimate_by),
+              ("--limb-search", limb_search is None or limb_search >= 0, limb_search),
+              ("--limb-sigma", limb_sigma is None or (math.isfinite(limb_sigma) and limb_sigma > 0), limb_sigma),
               ("--estimate", estimate in ESTIMATES, estimate),
               ("--sample-flow-from", sample_flow_from in ("parent", "own"), sample_flow_from),
               ("--flow-proposal", flow_proposal >= 0, flow_proposal),
@@ -474,7 +485,10 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                     min_joint_separation=float(JOINT_SEPARATION_DEFAULTS[kind] if min_joint_separation is None
                                                else min_joint_separation),
                     silhouette=float(SILHOUETTE[kind] if silhouette is None else silhouette),
-                    chamfer_score=float(CHAMFER_SCORE[kind] if chamfer_score is None else chamfer_score))
+                    chamfer_score=float(CHAMFER_SCORE[kind] if chamfer_score is None else chamfer_score),
+                    limb_search=int(LIMB_SEARCH[kind] if limb_search is None else limb_search),
+                    limb_sigma=float(LIMB_SIGMA if limb_sigma is None else limb_sigma), seed=int(seed),
+                    estimate_by=ESTIMATE_BY[kind] if estimate_by is None else estimate_by)
     if method == "single":
         cfg.hypotheses = 1
     particle = method in ("condensation", "apf")
@@ -522,6 +536,7 @@ def track_sequence(seq_path, model: str = "human", method: str = "mht", hypothes
                         "sample_metric": cfg.sample_metric, "min_joint_separation": cfg.min_joint_separation,
                         "silhouette": cfg.silhouette, "chamfer_score": cfg.chamfer_score, "outline": cost.outline_weight,
                         "chamfer": cost.chamfer_weight, "spill": cost.spill_weight,
+                        "limb_search": cfg.limb_search, "limb_sigma": cfg.limb_sigma, "estimate_by": cfg.estimate_by,
                         "world_rotation": world_q.double().tolist(),
                         "max_size": max_size, "work_size": list(size),
                         "proportions": None if proportions is None else dict(proportions),
