@@ -490,8 +490,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--limb-sigma", type=float, default=None, metavar="RAD",
                    help="mht: σ of the limb search's draws around the current angles (default 0.5 rad)")
     p.add_argument("--estimate-by", choices=("cost", "score"), default=None,
-                   help="mht: the frame's estimate is the optimised hypothesis of least full cost (the paper) or of "
-                        "least sample score (edge-only cost plus the silhouette's and chamfer's shares)")
+                   help="mht: the frame's estimate is the optimised hypothesis of least full cost (the paper; an arm's default) or of "
+                        "least sample score (edge-only cost plus the silhouette's and chamfer's shares; a body's default)")
     p.add_argument("--sample-metric", choices=("layout", "joints"), default=None,
                    help="mht: the metric W of the eigenproblem whose most uncertain directions are sampled: "
                         "layout (the parameter metric, the paper; an arm's default) or joints (the 3D joints' motion; "

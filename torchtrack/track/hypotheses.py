@@ -24,7 +24,9 @@ has a foreground map, step 4's scores add a weight times each sample's silhouett
 (``Objective.silhouette_of``: the foreground it leaves uncovered plus the background it covers),
 which sees a lost limb that the edges alone miss.
 
-The frame's estimate is the best optimised hypothesis. Beyond the paper (which has no motion
+The frame's estimate is the best optimised hypothesis: of least cost (the paper), or, with
+``estimate_by="score"`` (beyond the paper; a body's default in ``torchtrack.track.run``), of least
+step-4 score. Beyond the paper (which has no motion
 model), the pool is moved by a constant-velocity prediction before it is optimised
 (``velocity``; 0 turns it off): each hypothesis by the motion of the one it was drawn from
 (``carry``). Paper defaults: arm k = 3 from the
@@ -96,7 +98,8 @@ class MHTConfig:
     seed: int = 0                # of the limb search's random draws (a run is reproducible)
     estimate_by: str = "cost"    # the frame's estimate: the optimised hypothesis of least full ``cost`` (the paper),
                                  # or of least sample ``score`` (step 4's: edge-only cost plus the silhouette's and
-                                 # the chamfer's shares, which see a limb the full cost's flow term holds lost)
+                                 # the chamfer's shares, which see a limb the full cost prefers lost; a body's
+                                 # default in ``torchtrack.track.run``)
 
 
 @dataclass

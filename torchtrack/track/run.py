@@ -165,7 +165,11 @@ CHAMFER_SCORE = {"human": 1.0, "arm": 0.0}
 LIMB_SEARCH = {"human": 0, "arm": 0}
 LIMB_SIGMA = 0.5
 # what picks mht's per-frame estimate among the optimised pool (``MHTConfig.estimate_by``), per model kind
-ESTIMATE_BY = {"human": "cost", "arm": "cost"}
+# (session 28, README *Session 28*): a body's by the sample score (its silhouette and chamfer shares see a
+# limb the full cost prefers lost): over jittered clicks the foreign bodies 108.7 → 107.4 mm, 7.61 → 7.33 px,
+# 48.2 → 51.0 % of frames under 5 px, the body experiment's seeds 72.1 → 71.7 mm, 3.16 → 3.12 px,
+# 87.7 → 88.7 %; an arm's score is its edge-only cost alone (no foreground shares), not measured: the paper's
+ESTIMATE_BY = {"human": "score", "arm": "cost"}
 
 # whether the flow term keeps only the nodes the previous pose showed (``CostConfig.flow_seen``: a
 # node hidden there reads its occluder's flow at its previous image point), per model kind, for
