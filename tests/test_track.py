@@ -1310,6 +1310,8 @@ def test_tracker_limb_search_and_estimate_by_score(body_seq):
     score = Objective(m, seq.camera, feats).evaluate(plain.x, edge_only=True).cost
     assert by_score.best == int(torch.argmin(score))
     assert plain.best == int(torch.argmin(plain.cost))
+    with pytest.raises(ValueError, match="estimate_by"):
+        MultipleHypothesisTracker(m, seq.camera, MHTConfig(**cfg, estimate_by="lineage"))
 
 
 def test_limb_search_and_estimate_by_options(body_seq, tmp_path, capsys):

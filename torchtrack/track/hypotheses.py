@@ -99,7 +99,7 @@ class MHTConfig:
     estimate_by: str = "cost"    # the frame's estimate: the optimised hypothesis of least full ``cost`` (the paper),
                                  # or of least sample ``score`` (step 4's: edge-only cost plus the silhouette's and
                                  # the chamfer's shares, which see a limb the full cost prefers lost; a body's
-                                 # default in ``torchtrack.track.run``)
+                                 # default in ``torchtrack.track.run``; ``memory`` then plays no part in it)
 
 
 @dataclass
@@ -223,11 +223,13 @@ def limb_samples(x: torch.Tensor, limbs: list[torch.Tensor], n: int, lower: torc
                  sigma: float, generator: torch.Generator) -> torch.Tensor:
     """(len(limbs) · n, D) copies of one pose x (D,), each with one limb's columns redrawn: the
     first ⌈n/2⌉ of each limb from a Gaussian of ``sigma`` around x (clamped to the bounds), the
-    rest uniformly within the bounds ``lower``, ``upper`` (D,). Beyond the paper: a limb that the
-    local search lost (drawn over the background or the torso, the image's limb left uncovered)
-    lies far outside the σ's of Fig. 4's directions; redrawn over its whole range, one sample
-    near the image's limb scores well on the edges and the silhouette and is kept by ``prune``.
-    The draws are on the CPU from ``generator`` (reproducible), then moved to x's device."""
+    rest uniformly within the bounds ``lower``, ``upper`` (D,). Beyond the paper, and meant for a
+    limb that the local search lost (drawn over the background or the torso, the image's limb left
+    uncovered) far outside the σ's of Fig. 4's directions: redrawn over its whole range, a sample
+    near the image's limb should score well and be kept by ``prune``. Measured (README, *Session
+    28*), the samples kept are mostly limbs folded out of sight, which eq. 5 charges less than a
+    visible limb a few degrees off; ``MHTConfig.limb_search`` is off by default. The draws are on
+    the CPU from ``generator`` (reproducible), then moved to x's device."""
     if n <= 0 or not limbs:
         return x.new_zeros(0, x.shape[-1])
     ng = (n + 1) // 2
@@ -299,6 +301,8 @@ class MultipleHypothesisTracker:
         self.wf = self.metric[self.free.to(model.device)]
         self.flow_gate = None        # (k, P) with ``flow_support``: the next pool's per-part flow weights
         self.root_t = L.root_translation().to(model.device)
+        if self.cfg.estimate_by not in ("cost", "score"):
+            raise ValueError(f"MHTConfig.estimate_by must be 'cost' or 'score', got {self.cfg.estimate_by!r}")
         self.limbs = limb_columns(L, self.free)
         self.generator = torch.Generator().manual_seed(int(self.cfg.seed))
 
