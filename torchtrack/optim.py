@@ -348,6 +348,23 @@ def weighted_gram(batch: torch.Tensor, rows: torch.Tensor, w: torch.Tensor, B: i
     return P.transpose(1, 2) @ Pw
 
 
+def _robust_weights(coeff: torch.Tensor, R, e: torch.Tensor):
+    """The gradient and Gauss-Newton weights (K,), (K,) of scalar residuals e (K,) under
+    ``½ c ρ(e²)``: c ρ' e and c (ρ' + 2 ρ'' e²)₊ (the Triggs correction clamped at 0), R the
+    ``Rho`` of ρ at e² with its derivatives."""
+    return coeff * R.d1 * e, coeff * (R.d1 + 2 * R.d2 * e * e).clamp_min(0)
+
+
+def _add_scalar_rows(g: torch.Tensor, H: torch.Tensor, rows, batch: torch.Tensor, gw: torch.Tensor,
+                     hw: torch.Tensor, B: int):
+    """g (B, F) and H (B, F, F) plus Σ_k gw_k r_k and Σ_k hw_k r_k r_kᵀ per hypothesis, for rows r
+    (K, F) of hypotheses ``batch`` (K,), or ``RigidRows`` (assembled per part in 6-space first)."""
+    if isinstance(rows, RigidRows):
+        gr, Hr = rows.gradient_hessian(gw, hw)
+        return g + gr, H + Hr
+    return g.index_add(0, batch, rows * gw[:, None]), H + weighted_gram(batch, rows, hw, B)
+
+
 class BodyProblem:
     """The image cost of ``torchtrack.cost.Objective`` as an optimisation problem.
 
@@ -387,23 +404,17 @@ class BodyProblem:
             a = E.assoc
             R = E.robust                                            # ρ, ρ', ρ'' at e² (linearised)
             e = E.residual
-            gk = a.per_node(E.coeff * R.d1 * e)                     # Σ_a π ρ' e, per rim point
-            hk = a.per_node(E.coeff * (R.d1 + 2 * R.d2 * e * e).clamp_min(0))
+            gc, hc = _robust_weights(E.coeff, R, e)
+            gk, hk = a.per_node(gc), a.per_node(hc)                 # Σ_a π ρ' e, per rim point
             if E.outline is not None:                               # the outline's ½ c ρ_s(e_s²), same rows
                 es, cs, Rs = E.outline
-                gk = gk + cs * Rs.d1 * es
-                hk = hk + cs * (Rs.d1 + 2 * Rs.d2 * es * es).clamp_min(0)
+                go, ho = _robust_weights(cs, Rs, es)
+                gk, hk = gk + go, hk + ho
             if E.chamfer is not None and E.chamfer[0].numel():      # outline points on their rim points' rows
                 kc, ec, cc, Rc = E.chamfer
-                gk = gk.index_add(0, kc, cc * Rc.d1 * ec)
-                hk = hk.index_add(0, kc, cc * (Rc.d1 + 2 * Rc.d2 * ec * ec).clamp_min(0))
-            if isinstance(E.rows, RigidRows):                       # per part, in 6-space first
-                ge, He = E.rows.gradient_hessian(gk, hk)
-                g, H = g + ge, H + He
-            else:
-                Jk = E.rows                                         # (K, F)
-                g.index_add_(0, a.batch, Jk * gk[:, None])
-                H = H + weighted_gram(a.batch, Jk, hk, B)
+                gc, hc = _robust_weights(cc, Rc, ec)
+                gk, hk = gk.index_add(0, kc, gc), hk.index_add(0, kc, hc)
+            g, H = _add_scalar_rows(g, H, E.rows, a.batch, gk, hk, B)
         Fl = res.flow
         if Fl is not None and Fl.rows is not None and Fl.batch.numel():
             r = Fl.residual
@@ -427,15 +438,8 @@ class BodyProblem:
                 H = H + weighted_gram(Fl.batch.repeat_interleave(3), rows, w, B)
         Sb = res.spill
         if Sb is not None and Sb.rows is not None and Sb.batch.numel():
-            R, e = Sb.robust, Sb.residual                           # ½ w ρ_b(D²): scalar rows ∂D/∂x
-            gs = Sb.coeff * R.d1 * e
-            hs = Sb.coeff * (R.d1 + 2 * R.d2 * e * e).clamp_min(0)
-            if isinstance(Sb.rows, RigidRows):
-                gb, Hb = Sb.rows.gradient_hessian(gs, hs)
-                g, H = g + gb, H + Hb
-            else:
-                g.index_add_(0, Sb.batch, Sb.rows * gs[:, None])
-                H = H + weighted_gram(Sb.batch, Sb.rows, hs, B)
+            gs, hs = _robust_weights(Sb.coeff, Sb.robust, Sb.residual)    # ½ w ρ_b(D²): scalar rows ∂D/∂x
+            g, H = _add_scalar_rows(g, H, Sb.rows, Sb.batch, gs, hs, B)
         g, H = g / N, H / N
         gp, hp = res.prior_derivatives
         fidx = self._free_index(free, x.device)

@@ -428,6 +428,7 @@ class Objective:
         if not edge_only and (self.prev_uv is not None or spill_maps is not None):
             # the visible interior nodes, and their image Jacobian rows: the flow and spill terms' own
             bj, nj = torch.nonzero(vis.interior, as_tuple=True)
+            uvi = uv.reshape(-1, 2).index_select(0, bj * N + nj)                     # (M, 2) their pixels
             Ji = m.image_jacobian_rows(x, st, cam, bj, nj, cols) if linearize else None    # (M, 2, Dc)
         if not edge_only and self.prev_uv is not None:
             if self.flow_target.shape[0] > 1 and rows is not None:
@@ -435,7 +436,7 @@ class Objective:
             else:
                 pb = bj if self.flow_target.shape[0] == B else torch.zeros_like(bj)
             pf = pb * N + nj                                                         # rows of the flat pools
-            res = self.flow_target.reshape(-1, 2).index_select(0, pf) - uv.reshape(-1, 2).index_select(0, bj * N + nj)
+            res = self.flow_target.reshape(-1, 2).index_select(0, pf) - uvi
             wf = cfg.flow_weight * self.flow_conf.reshape(-1).index_select(0, pf)      # (M, 2), (M,)
             Rf = self.rho_f((res * res).sum(-1), cfg.sigma_flow, cfg.nu, derivatives=linearize)
             q = 0.5 * wf * Rf.rho
@@ -443,7 +444,7 @@ class Objective:
             flow_blk = FlowBlock(bj, nj, res, wf, Ji.combine(-Ji.M) if isinstance(Ji, RigidRows) else
                                  (None if Ji is None else -Ji), Rf)
         if spill_maps is not None:               # interior nodes on the background
-            smp = self.features.sample(spill_maps, uv.reshape(-1, 2).index_select(0, bj * N + nj))   # (M, 3)
+            smp = self.features.sample(spill_maps, uvi)                                # (M, 3)
             dist, grad = smp[:, 0], smp[:, 1:]
             Rb = self.rho(dist * dist, cfg.spill_sigma, cfg.nu, derivatives=linearize)
             wb = torch.full_like(dist, cfg.spill_weight)

@@ -376,11 +376,10 @@ class MultipleHypothesisTracker:
             jx, jp = kinematic_jumps(m, self.camera, x[top], self.free)
             samples, parent = torch.cat([samples, jx]), torch.cat([parent, top[jp]])
         if cfg.limb_search > 0:                  # limb search (beyond the paper): the best's limbs redrawn
-            top = int(torch.argmin(acc))
-            lx = limb_samples(x[top], self.limbs, cfg.limb_search, self.lower, self.upper, cfg.limb_sigma,
+            lx = limb_samples(x[best], self.limbs, cfg.limb_search, self.lower, self.upper, cfg.limb_sigma,
                               self.generator)
             samples = torch.cat([samples, lx])
-            parent = torch.cat([parent, torch.full((lx.shape[0],), top, dtype=parent.dtype, device=parent.device)])
+            parent = torch.cat([parent, torch.full((lx.shape[0],), best, dtype=parent.dtype, device=parent.device)])
         samples = torch.maximum(torch.minimum(samples, self.upper), self.lower)
         ev = obj.evaluate(samples, edge_only=True)                    # the optima are its first rows
         scores, support = ev.cost, None

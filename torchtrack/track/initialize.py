@@ -338,6 +338,7 @@ def _initialize(model, camera, features, init, k, cfg, cost, body_clicks):
     pose_prior, proportion_prior = cfg.priors(model)
     L = model.layout
     names, target = click_targets(model, init, camera)
+    weights = cfg.weights(model, names)     # of the clicks, in every fit below
     idx = _joint_index(model, names)
     cam = camera.to(dtype=model.dtype, device=model.device)
     pose = L.mask("x_a")                    # the pose columns the initialisation fits
@@ -377,7 +378,7 @@ def _initialize(model, camera, features, init, k, cfg, cost, body_clicks):
         # stage 1: pose and proportions from the clicks, from four headings (all kept: the clicks
         # rarely tell them apart, the image will)
         s1x = fit_joints_2d(model, cam, target, names, free=pose | lengths, mirror=True, all_starts=True,
-                            weights=cfg.weights(model, names), pose_prior=pose_prior, proportion_prior=proportion_prior,
+                            weights=weights, pose_prior=pose_prior, proportion_prior=proportion_prior,
                             upright_sigma=cfg.upright(model), pose_robust=cfg.robust_pose(model)).x
     r1 = (cam.project(model.joints(s1x)[:, idx])[0] - target).norm(dim=-1).mean(1)
     best1 = int(torch.argmin(r1))
@@ -390,13 +391,13 @@ def _initialize(model, camera, features, init, k, cfg, cost, body_clicks):
         if len(flips):
             f3 = fit_joints_3d(model, flips, x0=x1.expand(len(flips), -1), free=pose, mirror=False)
             f2 = fit_joints_2d(model, cam, target.expand(len(flips), -1, -1), names, x0=f3.x, free=pose,
-                               weights=cfg.weights(model, names), pose_prior=pose_prior, proportion_prior=proportion_prior,
+                               weights=weights, pose_prior=pose_prior, proportion_prior=proportion_prior,
                                upright_sigma=cfg.upright(model), pose_robust=cfg.robust_pose(model))
             cands.append(f2.x)
     X = torch.cat(cands)
     reproj = (cam.project(model.joints(X)[:, idx])[0] - target).norm(dim=-1).mean(1)
     X = X[reproj <= max(cfg.flip_tolerance, float(reproj.min()) + 1.0)]
-    clicks = _click_problem(model, cam, names, target, cfg.click_sigma, cfg.weights(model, names))
+    clicks = _click_problem(model, cam, names, target, cfg.click_sigma, weights)
     obj = Objective(model, cam, features, cost or CostConfig())
     prob = SumProblem(BodyProblem(obj, edge_only=True), clicks, aspect_problem(model, cfg.aspect(model)))
     kw = dict(dtype=model.dtype, device=model.device)
